@@ -8,6 +8,13 @@ no unbiased estimator of this model can beat on this record; ``efficiency = CRLB
 Carlo std`` shows how much information an identifier leaves on the table.
 
 The sensitivities are the exact sampled responses of ``dG/dtheta`` to the held input.
+
+A frequency-domain identifier sees only its band. ``band_rad_s`` gives the bound of the record's
+DFT bins inside the band: by Parseval, ``sum_k s_k s_k^T = (1/N) sum_m S_m S_m^H`` over all N bins
+``S_m`` of the sensitivities, and the bins are independent for white noise, so the in-band
+information is the same sum over the bins with ``|omega_m|`` in the band. With a band covering
+0 to Nyquist it equals the whole-record bound. It is what no unbiased estimator that uses only
+the in-band data can beat; the gap between the two bounds is the information outside the band.
 """
 
 from __future__ import annotations
@@ -17,7 +24,7 @@ import numpy as np
 from bench.identify import loes
 from bench.plants.tf import TfPlant
 
-__all__ = ["crlb"]
+__all__ = ["crlb", "crlb_bands"]
 
 
 def _sensitivities(theta, time_s, inputs):
@@ -39,7 +46,7 @@ def _sensitivities(theta, time_s, inputs):
         for num, d in parts])
 
 
-def crlb(theta, time_s, inputs, sigma) -> dict:
+def crlb(theta, time_s, inputs, sigma, band_rad_s=None) -> dict:
     """CRLB standard deviations of the LOES parameters and derived quantities.
 
     Parameters
@@ -50,12 +57,35 @@ def crlb(theta, time_s, inputs, sigma) -> dict:
         The record's time grid and input samples (held between samples).
     sigma : float
         Standard deviation of the white output noise.
+    band_rad_s : (float, float), optional
+        Only the record's DFT bins with frequency in this band (rad/s) count.
     """
+    return crlb_bands(theta, time_s, inputs, sigma, [band_rad_s])[0]
+
+
+def crlb_bands(theta, time_s, inputs, sigma, bands) -> list[dict]:
+    """:func:`crlb` for each band of ``bands`` (``None``: the whole record), from one set of
+    sensitivities."""
     if sigma <= 0:
-        return {}
-    s = _sensitivities(np.asarray(theta, dtype=float), time_s, np.asarray(inputs, dtype=float))
-    fisher = s.T @ s / sigma**2
-    cov = np.linalg.pinv(fisher)
-    out = dict(zip(loes.PARAMS, (float(np.sqrt(max(c, 0))) for c in np.diag(cov)), strict=True))
-    out.update(loes.derived_std(theta, cov))
+        return [{} for _ in bands]
+    theta = np.asarray(theta, dtype=float)
+    s = _sensitivities(theta, time_s, np.asarray(inputs, dtype=float))
+    n = len(time_s)
+    spec = np.fft.rfft(s, axis=0)
+    w = 2.0 * np.pi * np.fft.rfftfreq(n, float(time_s[1] - time_s[0]))
+    # each bin but DC and (for even n) Nyquist stands for itself and its negative twin
+    weight = np.where((w > 0) & ~((n % 2 == 0) & (np.arange(len(w)) == n // 2)), 2.0, 1.0)
+    out = []
+    for band in bands:
+        if band is None:
+            fisher = s.T @ s / sigma**2
+        else:
+            inside = (w >= band[0]) & (w <= band[1])
+            sk = spec[inside]
+            fisher = np.real((sk.conj() * weight[inside, None]).T @ sk) / (n * sigma**2)
+        cov = np.linalg.pinv(fisher)
+        bound = dict(zip(loes.PARAMS, (float(np.sqrt(max(c, 0))) for c in np.diag(cov)),
+                         strict=True))
+        bound.update(loes.derived_std(theta, cov))
+        out.append(bound)
     return out

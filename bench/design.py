@@ -615,9 +615,9 @@ def format_table(doc: dict, rows: int = 15) -> str:
 
 
 def _plot(doc, out_dir: Path) -> list[Path]:
-    from bench.report import _plt
+    from bench.plotting import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     keys = [k for k in (doc["candidates"][0]["params"] if doc["candidates"] else {})
             if all(isinstance(c["params"][k], int | float) for c in doc["candidates"])]
     if not keys:
@@ -651,9 +651,9 @@ def _plot_bars(plt, doc, out_dir):
 
 
 def _save_plot(fig, out_dir):
-    from bench.report import _save
+    from bench.plotting import save_figure
 
-    return _save(fig, out_dir, "tune")
+    return save_figure(fig, out_dir, "tune", tight=True)
 
 
 def _profile(ax, candidates, key):

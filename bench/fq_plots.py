@@ -24,6 +24,7 @@ import numpy as np
 
 from bench import fq
 from bench.identify import loes
+from bench.plotting import pyplot, save_figure
 from bench.verdict import _CAP_LIMITS, _DAMPING_LIMITS, _TIME_DELAY_MAX_S, mismatch_envelopes
 
 __all__ = ["cap_zeta_plot", "tau_plot", "bode_envelope_plot", "level_fraction_plot",
@@ -33,31 +34,6 @@ PLOT_NAMES = ("fq_cap_zeta", "fq_tau", "fq_bode_envelopes", "fq_levels")
 _LEVEL_COLOURS = {"1": "#4caf50", "2": "#ffc107", "3": "#ff7043", "4": "#b71c1c"}
 _BOX_COLOURS = {1: "#c8e6c9", 2: "#fff9c4", 3: "#ffe0b2"}
 _SWEEP_KEYS = ("noise.level", "identify.method")
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, out_dir: Path, name: str) -> list[Path]:
-    import matplotlib
-
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    with matplotlib.rc_context({"svg.hashsalt": "loes-bench"}):
-        for ext in ("png", "svg"):
-            path = out_dir / f"{name}.{ext}"
-            fig.savefig(path, dpi=110,
-                        metadata={"Date": None} if ext == "svg" else None)
-            paths.append(path)
-    _plt().close(fig)
-    return paths
 
 
 def _method(case: dict) -> str:
@@ -96,15 +72,15 @@ def _method_colours(evaluation: list[dict]) -> dict[str, str]:
 
 
 def _empty(out_dir, name: str, message: str) -> list[Path]:
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 1.5), layout="constrained")
     ax.axis("off")
     ax.text(0.5, 0.5, message, ha="center", va="center", wrap=True)
-    return _save(fig, out_dir, name)
+    return save_figure(fig, out_dir, name)
 
 
 def _grid(n: int, width: float, height: float):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(n, 1, figsize=(width, height * n), squeeze=False,
                              layout="constrained")
     return fig, axes[:, 0]
@@ -198,7 +174,7 @@ def cap_zeta_plot(store, out_dir, evaluation: list[dict] | None = None) -> list[
         ax.legend(fontsize=7, loc="upper right")
         ax.grid(True, which="both", alpha=0.2)
     fig.suptitle("CAP vs damping, MIL-STD-1797A 4.2.1.2 (filled: run at Level 1 overall)")
-    return _save(fig, out_dir, "fq_cap_zeta")
+    return save_figure(fig, out_dir, "fq_cap_zeta")
 
 
 # --- (b) time delay ---------------------------------------------------------------------------
@@ -243,7 +219,7 @@ def tau_plot(store, out_dir, evaluation: list[dict] | None = None) -> list[Path]
         ax.legend(fontsize=7, loc="upper left", ncol=2)
         ax.grid(True, axis="y", alpha=0.3)
     fig.suptitle("Equivalent time delay per run (MIL-STD-1797A 4.2.1.2)")
-    return _save(fig, out_dir, "fq_tau")
+    return save_figure(fig, out_dir, "fq_tau")
 
 
 # --- (c) Bode with envelopes -----------------------------------------------------------------
@@ -279,7 +255,7 @@ def bode_envelope_plot(store, out_dir, evaluation: list[dict] | None = None) -> 
         return _empty(out_dir, "fq_bode_envelopes", "No plant frequency response stored.")
     w, h = response
     env = mismatch_envelopes(w)
-    plt = _plt()
+    plt = pyplot()
     fig, (ax_g, ax_p, ax_dg, ax_dp) = plt.subplots(4, 1, figsize=(7.5, 11), sharex=True,
                                                    layout="constrained")
     truth_theta = np.array([cases[0]["truth"][k] for k in loes.PARAMS])
@@ -321,7 +297,7 @@ def bode_envelope_plot(store, out_dir, evaluation: list[dict] | None = None) -> 
         ax.grid(True, which="both", alpha=0.3)
     fig.suptitle("Plant, truth and identified LOES with the MIL-STD-1797A mismatch envelopes\n"
                  f"(identified: median run at {_noise(cases[0]):.0%} noise)", fontsize=10)
-    return _save(fig, out_dir, "fq_bode_envelopes")
+    return save_figure(fig, out_dir, "fq_bode_envelopes")
 
 
 # --- (d) level fractions ----------------------------------------------------------------------
@@ -338,7 +314,7 @@ def level_fraction_plot(store, out_dir, evaluation: list[dict] | None = None) ->
     if not panels:
         return _empty(out_dir, "fq_levels", "No case has a flight condition: no verdict.")
     methods = list(_method_colours(evaluation))
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(len(panels), len(methods), squeeze=False, sharey=True,
                              figsize=(4.2 * len(methods), 3.2 * len(panels) + 0.6),
                              layout="constrained")
@@ -364,7 +340,7 @@ def level_fraction_plot(store, out_dir, evaluation: list[dict] | None = None) ->
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, fontsize=8, loc="outside lower center", ncol=4)
     fig.suptitle("MIL-STD-1797A 4.2.1.2 Level of the identified LOES, fraction of runs")
-    return _save(fig, out_dir, "fq_levels")
+    return save_figure(fig, out_dir, "fq_levels")
 
 
 def write_fq_plots(store, out_dir, evaluation: list[dict] | None = None) -> list[Path]:

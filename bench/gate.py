@@ -24,6 +24,7 @@ import math
 from pathlib import Path
 
 from bench.errors import BenchError
+from bench.harness import std_rel_se
 
 __all__ = ["GateError", "compare", "baseline_document", "load_result", "format_table"]
 
@@ -90,11 +91,6 @@ def _compare_metric(name, new, old, se_new, se_old, lower_is_better=True):
     return {"metric": name, "baseline": old, "result": new, "tolerance": tol, "verdict": verdict}
 
 
-def _rel_se_of_std(stats, n) -> float:
-    kurt = stats.get("kurtosis") or 3.0
-    return math.sqrt(max(kurt - 1.0, 2.0) / (4.0 * max(n - 1, 1)))
-
-
 def _case_rows(new, old) -> list[dict]:
     rows = []
     n_new, n_old = max(new["converged"], 1), max(old["converged"], 1)
@@ -111,7 +107,7 @@ def _case_rows(new, old) -> list[dict]:
         sn, so = new["stats"].get(key, {}), old["stats"].get(key, {})
         std_n, std_o = sn.get("std") or 0.0, so.get("std") or 0.0
         se_mean_n, se_mean_o = std_n / math.sqrt(n_new), std_o / math.sqrt(n_old)
-        rel_n, rel_o = _rel_se_of_std(sn, n_new), _rel_se_of_std(so, n_old)
+        rel_n, rel_o = std_rel_se(sn.get("kurtosis"), n_new), std_rel_se(so.get("kurtosis"), n_old)
         se_std_n, se_std_o = std_n * rel_n, std_o * rel_o
         bias_n = abs(sn["bias"]) if sn.get("bias") is not None else None
         bias_o = abs(so["bias"]) if so.get("bias") is not None else None

@@ -24,7 +24,7 @@ import numpy as np
 from bench import identify as identifiers
 from bench import plants
 from bench import scenario as scenario_mod
-from bench.crlb import crlb
+from bench.crlb import crlb_bands
 from bench.errors import BenchError, PlantError
 from bench.identify.base import record_transforms, uniform_grid
 from bench.inputs import make_input
@@ -33,7 +33,7 @@ from bench.record import Record
 from bench.store import SCHEMA_VERSION, STORE_NAME, Store, StoreError
 from bench.truth import complex_ls_truth, explicit_truth, log_grid, mil_std_cost, mil_std_truth
 
-__all__ = ["Prepared", "prepare", "run_one", "run_study", "case_stats", "STAT_KEYS",
+__all__ = ["Prepared", "prepare", "run_one", "run_study", "case_stats", "std_rel_se", "STAT_KEYS",
            "result_document", "provenance"]
 
 STAT_KEYS = ("zeta", "omega_rad_s", "tau_s", "inv_t_theta2_rad_s")
@@ -52,6 +52,7 @@ class Prepared:
     truth_omega: np.ndarray  # the truth's log grid, and the plant's response on it
     truth_response: np.ndarray
     crlb: dict  # Cramer-Rao bound of the record at the complex-LS LOES (bench.crlb)
+    crlb_band: dict  # the same, from the record's DFT bins inside the identifier's band only
 
 
 class _Cache:
@@ -98,9 +99,12 @@ def prepare(case: scenario_mod.Case, base_dir: Path) -> Prepared:
     truth_cls = complex_ls_truth(plant.frequency_response, omega, u_tr, truth.theta)
     w_truth = log_grid(truth_spec["band_rad_s"], truth_spec["points"])
     sigma = float(case.noise["level"]) * float(np.sqrt(np.mean(np.square(clean.outputs))))
-    bound = crlb(truth_cls.theta, t, clean.inputs, sigma) if clean.hold == "zoh" else {}
+    bound = band_bound = {}
+    if clean.hold == "zoh":
+        bound, band_bound = crlb_bands(truth_cls.theta, t, clean.inputs, sigma,
+                                       [None, case.settings.band_rad_s])
     return Prepared(case, plant, t, clean, truth, truth_cls, w_truth,
-                    np.asarray(plant.frequency_response(w_truth)), bound)
+                    np.asarray(plant.frequency_response(w_truth)), bound, band_bound)
 
 
 def run_one(prep: Prepared, seed: int, run_index: int) -> dict:
@@ -140,15 +144,26 @@ def _finite(values):
     return np.array([v for v in values if v is not None and math.isfinite(v)], dtype=float)
 
 
-def case_stats(runs: list[dict], truth: dict, bound: dict | None = None) -> dict:
+def std_rel_se(kurtosis: float | None, n: int) -> float:
+    """Relative standard error of a sample standard deviation of ``n`` runs,
+    ``sqrt((kurtosis - 1) / (4 (n - 1)))``: ``1 / sqrt(2 (n - 1))`` for normal scatter (kurtosis
+    3, also the floor), more for heavy tails (first-order, var(s^2) = sigma^4 (kurtosis - 1) / n).
+    """
+    kurt = kurtosis or 3.0
+    return math.sqrt(max(kurt - 1.0, 2.0) / (4.0 * max(n - 1, 1)))
+
+
+def case_stats(runs: list[dict], truth: dict, bound: dict | None = None,
+               band_bound: dict | None = None) -> dict:
     """Statistics of the converged runs of one case, per derived quantity (CONTRACT ``stats``).
 
     Beside mean, std, bias, RMSE and mean reported standard error: ``error_bar_ratio`` = Monte
     Carlo std / mean reported standard error (1 for honest error bars), ``bias_in_se`` = bias
     divided by the standard error of the mean, std / sqrt(n), and where the record's Cramer-Rao
-    bound ``bound`` is known, ``crlb_std`` and ``efficiency`` = CRLB std / Monte Carlo std.
+    bound ``bound`` is known, ``crlb_std`` and ``efficiency`` = CRLB std / Monte Carlo std, and
+    the same from the in-band bound ``band_bound`` (``crlb_band_std``, ``band_efficiency``).
     """
-    bound = bound or {}
+    bound, band_bound = bound or {}, band_bound or {}
     ok = [r for r in runs if r["converged"]]
     stats = {}
     for key in STAT_KEYS:
@@ -175,24 +190,34 @@ def case_stats(runs: list[dict], truth: dict, bound: dict | None = None) -> dict
             "n": n, "kurtosis": kurt,
             "crlb_std": bound.get(key),
             "efficiency": bound[key] / std if bound.get(key) and std > 0 else None,
+            "crlb_band_std": band_bound.get(key),
+            "band_efficiency": (band_bound[key] / std if band_bound.get(key) and std > 0
+                                else None),
         }
     return stats
 
 
 def provenance() -> dict:
-    """Commit, package versions and Python of the process that made the results."""
+    """Commit (and whether bench/, models/ or scenarios/ differ from it), package versions and
+    Python of the process that made the results."""
+    here = Path(__file__).parent
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).parent, timeout=5).stdout.strip() or None
+                                cwd=here, timeout=5).stdout.strip() or None
+        # what makes the numbers: the code, the plant models, the scenarios (not the reports)
+        dirty = bool(commit) and bool(subprocess.run(
+            ["git", "status", "--porcelain", "--", "bench", "models", "scenarios"],
+            capture_output=True, text=True, cwd=here.parent, timeout=5).stdout.strip())
     except (OSError, subprocess.SubprocessError):
-        commit = None
+        commit, dirty = None, False
     versions = {}
     for pkg in ("numpy", "scipy", "control", "jsbsim", "fmpy", "loes-bench"):
         try:
             versions[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             versions[pkg] = None
-    return {"commit": commit, "python": sys.version.split()[0], "packages": versions}
+    return {"commit": commit, "uncommitted_changes": dirty, "python": sys.version.split()[0],
+            "packages": versions}
 
 
 # --- execution -------------------------------------------------------------------------------
@@ -272,7 +297,7 @@ def _case_info(prep: Prepared) -> dict:
                   "n_alpha_source": "measured nz / alpha of the clean record"}
     return {"truth_complex_ls": prep.truth_cls.to_dict(), "clean_info": prep.clean.info,
             "label": prep.case.label, "plant_kind": prep.case.plant.get("kind"),
-            "crlb": prep.crlb,
+            "crlb": prep.crlb, "crlb_band": prep.crlb_band,
             "flight_condition": fc_doc}
 
 
@@ -460,7 +485,7 @@ def result_document(store: Store) -> dict:
                                           "points")},
             "truth_complex_ls": c["info"].get("truth_complex_ls"),
             "runs": len(runs), "converged": sum(r["converged"] for r in runs),
-            "stats": case_stats(runs, truth, c["info"].get("crlb")),
+            "stats": case_stats(runs, truth, c["info"].get("crlb"), c["info"].get("crlb_band")),
             "seconds_per_run": float(np.mean(secs)) if secs else None,
             "failures": sorted({r["reason"] for r in runs if not r["converged"]}),
             "fit_cost_ratio_median": _median_extra(runs, "fit_cost_ratio"),

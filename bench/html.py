@@ -136,7 +136,9 @@ def _conditions(doc: dict, meta: dict, evaluation: list[dict]) -> str:
     items.append("Noise: white Gaussian on the measured output, std = level x RMS of the clean "
                  "output. Statistics over converged runs only; ± is the Monte Carlo standard "
                  "deviation.")
-    items.append(f"Made by commit <code>{_e(prov.get('commit'))}</code>, Python "
+    dirty = (" with uncommitted changes to bench/, models/ or scenarios/"
+             if prov.get("uncommitted_changes") else "")
+    items.append(f"Made by commit <code>{_e(prov.get('commit'))}</code>{dirty}, Python "
                  f"{_e(prov.get('python'))}, {_e(packages)}.")
     conditions = {}
     for ev in evaluation:

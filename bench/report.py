@@ -15,9 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.harness import STAT_KEYS, result_document
+from bench.harness import STAT_KEYS, result_document, std_rel_se
 from bench.identify import loes
 from bench.noise import add_noise, run_rng
+from bench.plotting import pyplot, save_figure
 from bench.store import Store
 
 __all__ = ["write_report", "PAPER_TABLE2", "PAPER_TABLE1", "TARGETS_30PCT"]
@@ -76,7 +77,9 @@ def _conditions(doc, cases) -> list[str]:
              "- Statistics over converged runs only; `±` is the Monte Carlo standard deviation."]
     prov = meta.get("provenance") or {}
     pk = prov.get("packages", {})
-    lines.append(f"- Made by commit `{prov.get('commit')}`, Python {prov.get('python')}, "
+    dirty = (" with uncommitted changes to bench/, models/ or scenarios/"
+             if prov.get("uncommitted_changes") else "")
+    lines.append(f"- Made by commit `{prov.get('commit')}`{dirty}, Python {prov.get('python')}, "
                  + ", ".join(f"{k} {v}" for k, v in pk.items() if v))
     return lines
 
@@ -155,8 +158,10 @@ def _errorbar_md(doc) -> list[str]:
            "Per parameter: error-bar ratio r = Monte Carlo std / mean reported standard error; "
            "b = bias / (std / sqrt(n)); e = efficiency, Cramer-Rao lower bound of the record "
            "(time-domain output error, true noise variance, at the complex-LS LOES) / Monte "
-           "Carlo std.", "",
-           "| case | " + " | ".join(f"{v} r / b / e" for v in short.values()) + " |",
+           "Carlo std; e_band = the same with the bound of the record's DFT bins inside the "
+           "identifier's band (what an identifier that sees only the band can reach; "
+           "`bench/crlb.py`).", "",
+           "| case | " + " | ".join(f"{v} r / b / e / e_band" for v in short.values()) + " |",
            "|---" * (len(short) + 1) + "|"]
     inside = total = 0
     for c in doc["cases"]:
@@ -168,7 +173,8 @@ def _errorbar_md(doc) -> list[str]:
                 total += 1
                 inside += ERROR_BAR_RANGE[0] <= r <= ERROR_BAR_RANGE[1]
             cells.append(f"{_num(r, '.2f')} / {_num(st.get('bias_in_se'), '+.1f')} / "
-                         f"{_num(st.get('efficiency'), '.2f')}")
+                         f"{_num(st.get('efficiency'), '.2f')} / "
+                         f"{_num(st.get('band_efficiency'), '.2f')}")
         out.append(f"| {c['label']} | " + " | ".join(cells) + " |")
     if total:
         out += ["", f"Error-bar ratios within [{ERROR_BAR_RANGE[0]}, {ERROR_BAR_RANGE[1]}]: "
@@ -200,14 +206,27 @@ def _claims(idx, excitations, levels, paper_reference=True):
         if c30 and paper_reference:
             parts, ok_all = [], True
             for key, lim in TARGETS_30PCT.items():
-                std = c30["stats"][key]["std"]
+                st = c30["stats"][key]
+                std = st["std"]
                 ok = std is not None and std <= lim
                 ok_all &= ok
                 k = _scale(key)
-                parts.append(f"{_LABELS[key]} std {std * k:.4g} (target <= {lim * k:g})")
+                part = f"{_LABELS[key]} std {std * k:.4g} (target <= {lim * k:g}"
+                if std and st.get("n", 0) > 1:
+                    # the sample std's own scatter: +- 1.96 standard errors (kurtosis-aware)
+                    half = 1.96 * std * std_rel_se(st.get("kurtosis"), st["n"])
+                    part += f"; 95 % interval {(std - half) * k:.4g}-{(std + half) * k:.4g}"
+                if st.get("crlb_band_std"):
+                    part += f"; in-band Cramer-Rao bound {st['crlb_band_std'] * k:.4g}"
+                parts.append(part + ")")
             verdict = "holds" if ok_all else "does NOT hold"
             lines.append(f"- **{exc}, {hi:.0%} noise, {_PROPOSED}: accuracy target {verdict}**: "
-                         + "; ".join(parts) + ".")
+                         + "; ".join(parts) + ". The interval is the Monte Carlo std's own "
+                         f"uncertainty from {c30['stats']['tau_s'].get('n')} runs. The bound is "
+                         "the least scatter an unbiased identifier that sees only the band's DFT "
+                         "bins can have on data from the LOES itself; the high-order plant's "
+                         "mismatch and the finite number of runs can put a measured std on either "
+                         "side of it.")
             table.append({"input": exc, "claim": "czt-eem-oem std within targets at 30%",
                           "holds": ok_all})
         worse = []
@@ -337,28 +356,8 @@ def _table2_md(doc, title, paper_reference=True) -> tuple[str, list[dict], dict]
 
 # --- plots -----------------------------------------------------------------------------------
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, out_dir, name) -> list[Path]:
-    paths = []
-    for ext in ("png", "svg"):
-        p = out_dir / f"{name}.{ext}"
-        fig.savefig(p, dpi=110, bbox_inches="tight", metadata={"Date": None} if ext == "svg"
-                    else None)
-        paths.append(p)
-    _plt().close(fig)
-    return paths
-
-
 def _time_histories(store, doc, out_dir) -> list[Path]:
-    plt = _plt()
+    plt = pyplot()
     meta = store.meta()
     by_record = {}
     for c in store.cases():
@@ -386,7 +385,7 @@ def _time_histories(store, doc, out_dir) -> list[Path]:
         axes[1, col].set_xlabel("time (s)")
         axes[1, col].legend(fontsize=8)
     fig.suptitle("Time histories (the seed paper's Figs. 4-7)")
-    return _save(fig, out_dir, "time_histories")
+    return save_figure(fig, out_dir, "time_histories", tight=True)
 
 
 def _median_theta(runs):
@@ -397,7 +396,7 @@ def _median_theta(runs):
 
 
 def _bode(store, doc, out_dir) -> list[Path]:
-    plt = _plt()
+    plt = pyplot()
     cases = store.cases()
     if not cases:
         return []
@@ -430,7 +429,7 @@ def _bode(store, doc, out_dir) -> list[Path]:
     ax_g.grid(True, which="both", alpha=0.3)
     ax_p.grid(True, which="both", alpha=0.3)
     fig.suptitle("Bode: plant, truth LOES and identified LOES at the highest noise level")
-    return _save(fig, out_dir, "bode")
+    return save_figure(fig, out_dir, "bode", tight=True)
 
 
 def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:

@@ -80,3 +80,30 @@ def test_crlb_matches_monte_carlo_of_an_efficient_fit():
         # the bound is a lower bound (up to Monte Carlo error of 200 runs, ~5 % in a std)
         # and output error in the frequency domain comes close to it on a LOES plant
         assert 0.8 < bound[key] / mc < 1.1, key
+
+
+def test_in_band_crlb_is_parseval_exact_and_what_a_band_limited_fit_reaches():
+    from bench.crlb import crlb_bands
+    from bench.identify.base import Settings
+    from bench.noise import add_noise
+
+    theta = np.array([0.4, 0.1, 0.9, 2.0, 0.2])
+    plant = tf.build({"kind": "tf", "num": [0.4, 0.1], "den": [1, 0.9, 2.0], "delay_s": 0.2})
+    t = np.arange(960) / 32.0
+    u = make_input("3211", t, pulse_s=0.5)
+    y = plant.simulate(t, u).outputs
+    sigma = 0.1 * np.sqrt(np.mean(y**2))
+    band = (0.1, 4.0)
+    whole, nyquist, narrow = crlb_bands(theta, t, u, sigma, [None, (0.0, 16 * 2 * np.pi), band])
+    for key in ("b1", "b0", "a1", "a0", "tau_s"):
+        # all DFT bins together carry the whole record's information (Parseval) ...
+        assert nyquist[key] == pytest.approx(whole[key], rel=1e-9), key
+    # ... and a band that leaves out where the delay shows (the phase at high frequency) loses
+    assert narrow["tau_s"] > 1.3 * whole["tau_s"]
+    rng = np.random.default_rng(1)
+    settings = Settings(band_rad_s=band)
+    taus = [identify(Record(t, *add_noise(rng, u, y, 0.1), "zoh"), settings).theta[4]
+            for _ in range(200)]
+    # the band-limited fit reaches the in-band bound (200 runs: ~5 % Monte Carlo error in a std),
+    # not the whole-record one
+    assert 0.88 < narrow["tau_s"] / np.std(taus, ddof=1) < 1.12
