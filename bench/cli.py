@@ -38,11 +38,35 @@ def _emit_json(doc, target):
     if target == "-":
         sys.stdout.write(text)
         return
+    _write_text(target, text)
+
+
+def _write_text(target, text):
+    """Write ``text`` to the file ``target`` atomically (a ``.part`` file, then renamed)."""
     path = Path(target)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".part")
-    tmp.write_text(text)
-    tmp.replace(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(path.suffix + ".part")
+        tmp.write_text(text)
+        tmp.replace(path)
+    except OSError as exc:
+        raise _UsageError(f"{target}: cannot write the file ({exc.strerror or exc})") from None
+
+
+def _check_output(target, option):
+    """Before any work: an output file path that cannot be written is a usage error."""
+    if not target or target == "-":
+        return
+    path = Path(target)
+    if path.is_dir():
+        raise _UsageError(f"{option} {target}: is a folder; give a file path")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise _UsageError(f"{option} {target}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise _UsageError(f"{option} {target}: {parent} is not writable")
 
 
 def _progress(total):
@@ -144,9 +168,10 @@ def cmd_truth(args) -> int:
     from bench import harness, scenario
 
     sc = scenario.load(args.scenario)
+    preps = harness.prepare_all(sc)  # a plant that cannot be built names the scenario file
     seen, truths = set(), []
     for case in sc.cases:
-        prep = harness.prepare(case, sc.base_dir)
+        prep = preps[case.index]
         key = (case.truth_key, case.record_key, case.identify["band_rad_s"].__repr__(),
                case.identify["points"])
         if key in seen:
@@ -222,6 +247,12 @@ def _estimate_values(path) -> dict:
                           f"({type(exc).__name__}: {exc})") from None
 
 
+_VERDICT_OPTIONS = {"zeta": "--zeta", "omega_rad_s": "--omega", "tau_s": "--tau",
+                    "n_alpha_g_per_rad": "--n-alpha (or --airspeed with --estimate)",
+                    "category": "--category", "inv_t_theta2_rad_s": "inv_t_theta2_rad_s"}
+_ESTIMATE_KEYS = ("zeta", "omega_rad_s", "tau_s", "inv_t_theta2_rad_s")
+
+
 def cmd_verdict(args) -> int:
     from bench import verdict
 
@@ -237,7 +268,18 @@ def cmd_verdict(args) -> int:
     n_alpha = args.n_alpha
     if n_alpha is None and args.airspeed is not None and inv_t is not None:
         n_alpha = verdict.n_alpha_from_airspeed(args.airspeed, inv_t)
-    v = verdict.verdict(zeta, omega, tau, n_alpha, args.category, inv_t_theta2_rad_s=inv_t)
+    try:
+        v = verdict.verdict(zeta, omega, tau, n_alpha, args.category, inv_t_theta2_rad_s=inv_t)
+    except verdict.VerdictInputError as exc:
+        # the library names its parameters; say which option (or --estimate field) it was
+        text = str(exc)
+        for name, option in _VERDICT_OPTIONS.items():
+            if text.startswith(name + " "):
+                where = f"{args.estimate}: {name}" if args.estimate and name in _ESTIMATE_KEYS \
+                    else option
+                text = f"{where}{text[len(name):]}"
+                break
+        raise _UsageError(text) from None
     doc = v.to_dict()
     if args.json:
         _emit_json(doc, args.json)
@@ -267,7 +309,11 @@ def cmd_tune(args) -> int:
     if args.json:
         _emit_json(doc, args.json)
     outputs = doc.get("outputs", {})
-    _log(f"tune: plot {outputs.get('plot')}, tuned scenario {outputs.get('scenario')}")
+    if doc.get("best") is None:
+        _log(f"tune: no candidate meets the constraints (the table says why for each); plot "
+             f"{outputs.get('plot')}, no tuned scenario written")
+    else:
+        _log(f"tune: plot {outputs.get('plot')}, tuned scenario {outputs.get('scenario')}")
     best = doc.get("best") or {}
     for key, value in best.items():
         values = [c["params"][key] for c in doc.get("candidates", []) if key in c["params"]]
@@ -291,10 +337,7 @@ def cmd_check(args) -> int:
         _log(f"check: no baseline at {base_path}; created it from {args.result}. The gate fails "
              "until the new baseline is reviewed and committed (or pass --update).")
         return 1
-    try:
-        baseline = json.loads(base_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise _UsageError(f"{base_path}: not a JSON baseline ({exc})") from None
+    baseline = gate.load_baseline(base_path)
     rows = gate.compare(result, baseline, str(base_path))
     bad = [r for r in rows if r["verdict"] in ("worse", "new failure", "missing")]
     text = sys.stderr if args.json == "-" else sys.stdout
@@ -358,12 +401,20 @@ def cmd_export(args) -> int:
     if args.to == "-":
         sys.stdout.write(buf.getvalue())
     else:
-        Path(args.to).write_text(buf.getvalue())
+        _write_text(args.to, buf.getvalue())
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the bench's error form: one line naming the command and the rule, exit 2
+    (argparse's own prints the whole usage block first)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="loes-bench", description=__doc__.splitlines()[0])
+    p = _Parser(prog="loes-bench", description=" ".join(__doc__.split("\n\n")[0].split()))
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run a scenario: cases x seeds, scored against truth")
@@ -428,7 +479,8 @@ def _parser() -> argparse.ArgumentParser:
     tu.add_argument("--objective", default="relative-error",
                     help="relative-error[:zeta=W,omega=W,tau=W] | relative-std[:...] | "
                          "level-probability")
-    tu.add_argument("--max-duration", type=float, metavar="S", help="constraint: input length")
+    tu.add_argument("--max-duration", type=float, metavar="S",
+                    help="constraint: record length (the manoeuvre and its free response), s")
     tu.add_argument("--max-amplitude", type=float, metavar="A", help="constraint: input peak")
     tu.add_argument("--max-limit-fraction", type=float, metavar="F",
                     help="constraint: fraction of samples on an actuator limit")
@@ -493,6 +545,8 @@ def main(argv=None) -> int:
         _single_threaded_blas()
     args = _parser().parse_args(argv)
     try:
+        for attr, option in (("json", "--json"), ("to", "--to")):
+            _check_output(getattr(args, attr, None), option)
         return args.func(args)
     except BenchError as exc:
         for line in str(exc).splitlines() or [type(exc).__name__]:

@@ -83,6 +83,9 @@ def crlb_bands(theta, time_s, inputs, sigma, bands) -> list[dict]:
             inside = (w >= band[0]) & (w <= band[1])
             sk = spec[inside]
             fisher = np.real((sk.conj() * weight[inside, None]).T @ sk) / (n * sigma**2)
+        if not np.isfinite(fisher).all():  # sensitivities overflowed (a LOES far off): no bound
+            out.append({})
+            continue
         cov = np.linalg.pinv(fisher)
         bound = dict(zip(loes.PARAMS, (float(np.sqrt(max(c, 0))) for c in np.diag(cov)),
                          strict=True))

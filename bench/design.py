@@ -464,8 +464,9 @@ def _grid(specs) -> list[dict]:
 def _check_options(vary, mc_seeds, top, noise_model, equal_energy):
     if not vary:
         raise ScenarioError("--vary: give at least one KEY=LO:HI:STEP")
-    if mc_seeds < 0 or top < 0:
-        raise ScenarioError(f"--mc-seeds and top must be >= 0, got {mc_seeds}, {top}")
+    for option, value in (("--mc-seeds", mc_seeds), ("--top", top)):
+        if value < 0:
+            raise ScenarioError(f"{option}: must be >= 0, got {value}")
     if noise_model not in NOISE_MODELS:
         raise ScenarioError(f"noise_model: must be one of {', '.join(NOISE_MODELS)}, "
                             f"got {noise_model!r}")

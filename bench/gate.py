@@ -26,7 +26,8 @@ from pathlib import Path
 from bench.errors import BenchError
 from bench.harness import std_rel_se
 
-__all__ = ["GateError", "compare", "baseline_document", "load_result", "format_table"]
+__all__ = ["GateError", "compare", "baseline_document", "load_result", "load_baseline",
+           "check_document", "format_table"]
 
 KEYS = ("zeta", "omega_rad_s", "tau_s", "inv_t_theta2_rad_s")
 K_SIGMA = 4.0  # ~1e-4 false alarms per figure: a study compares ~100 figures
@@ -48,9 +49,45 @@ def load_result(path) -> dict:
         raise GateError(f"{path}: no such result file") from None
     except json.JSONDecodeError as exc:
         raise GateError(f"{path}: not a JSON result document ({exc})") from None
-    if not isinstance(doc, dict) or "cases" not in doc:
-        raise GateError(f"{path}: not a loes-bench result document (no 'cases')")
+    except OSError as exc:
+        raise GateError(f"{path}: cannot read the result ({exc.strerror})") from None
+    check_document(doc, path, "result")
     return doc
+
+
+def load_baseline(path) -> dict:
+    """A baseline file (``check --update`` writes them), its shape checked."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise GateError(f"{path}: not a JSON baseline ({exc})") from None
+    except OSError as exc:
+        raise GateError(f"{path}: cannot read the baseline ({exc.strerror})") from None
+    check_document(doc, path, "baseline")
+    return doc
+
+
+def check_document(doc, path, what: str) -> None:
+    """The fields the gate reads, checked: one line naming the file and the first bad field."""
+    def bad(field, rule):
+        raise GateError(f"{path}: {field}: {rule} (not a loes-bench {what} document)")
+
+    if not isinstance(doc, dict):
+        bad("(top level)", "must be a JSON object")
+    if not isinstance(doc.get("cases"), list):
+        bad("cases", "must be a list of cases")
+    for i, c in enumerate(doc["cases"]):
+        if not isinstance(c, dict):
+            bad(f"cases[{i}]", "must be an object")
+        if not isinstance(c.get("params"), dict):
+            bad(f"cases[{i}].params", "must be an object of case parameters")
+        for field in ("runs", "converged"):
+            if isinstance(c.get(field), bool) or not isinstance(c.get(field), int):
+                bad(f"cases[{i}].{field}", "must be an integer")
+        stats = c.get("stats")
+        if not isinstance(stats, dict) or not all(isinstance(stats.get(k), dict) for k in KEYS):
+            bad(f"cases[{i}].stats", f"must hold an object for each of {', '.join(KEYS)}")
 
 
 def baseline_document(result: dict) -> dict:

@@ -240,3 +240,33 @@ def test_identify_removes_trim_offsets(tmp_path, capsys):
     assert est["tau_s"] == pytest.approx(0.2, abs=2e-3)
     code, out, _ = _cli(capsys, *args)  # the offsets left in: not the plant's LOES
     assert abs(json.loads(out)["estimate"]["a0"] / 2.0 - 1) > 0.05
+
+
+@pytest.mark.parametrize("argv", [
+    ["run"], ["frob"], ["run", "scenarios/f14_3211.toml", "--seeds", "abc"],
+    ["identify", "x.csv", "--method", "nope"]])
+def test_usage_errors_are_one_line(capsys, argv):
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    _, err = capsys.readouterr()
+    assert stop.value.code == 2 and err.count("\n") == 1 and "--help" in err
+
+
+def test_unwritable_json_target_is_refused_before_any_work(capsys, tmp_path):
+    (tmp_path / "afile").write_text("")
+    scenario = ROOT / "scenarios" / "f14_3211.toml"
+    for target, rule in ((tmp_path, "is a folder"), (tmp_path / "afile" / "x.json",
+                                                      "is not a folder")):
+        code, out, err = _cli(capsys, "run", scenario, "--seeds", 1, "--out",
+                              tmp_path / "study", "--json", target)
+        assert code == 2 and rule in err and err.count("\n") == 1
+    assert not (tmp_path / "study").exists()  # refused before the study started
+
+
+def test_verdict_errors_name_the_option(capsys):
+    code, _, err = _cli(capsys, "verdict", "--zeta", 0.6, "--omega", -1, "--tau", 0.05,
+                        "--category", "A", "--n-alpha", 20)
+    assert code == 2 and err.startswith("loes-bench verdict: --omega must be")
+    code, _, err = _cli(capsys, "verdict", "--zeta", 0.6, "--omega", 1, "--tau", 0.05,
+                        "--category", "A")
+    assert code == 2 and "--n-alpha" in err

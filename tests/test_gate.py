@@ -82,3 +82,20 @@ def test_gate_not_comparable_and_missing_baseline(capsys, tmp_path):
     assert code == 0
     code, _, _ = _check(capsys, out, new_baseline, "--update")
     assert code == 0
+
+
+@pytest.mark.parametrize(("content", "field"), [
+    ("[]", "(top level): must be a JSON object"),
+    ("{}", "cases: must be a list of cases"),
+    ('{"cases": [{"params": {}}]}', "cases[0].runs: must be an integer"),
+    ('{"cases": [{"params": {}, "runs": 3, "converged": 3}]}', "cases[0].stats: must hold"),
+    ("{nope", "not a JSON baseline"),
+])
+def test_malformed_baseline_is_one_line_exit_2(capsys, tmp_path, content, field):
+    out = _run(capsys, "f14_sweep.toml", tmp_path / "sweep", seeds=2)
+    bad = tmp_path / "bad.json"
+    bad.write_text(content)
+    code, stdout, err = _check(capsys, out, bad)
+    assert code == 2 and stdout == ""
+    assert err.count("\n") == 1 and f"{bad}: " in err and field in err
+    assert bad.read_text() == content  # the gate never rewrites a baseline it cannot read

@@ -293,3 +293,18 @@ def test_integration_slower_than_the_record_is_refused(cache_dir):
     table = {"kind": "jsbsim", "model": str(ROOT / "models" / "f16.toml"), "sim_rate_hz": 10.0}
     with pytest.raises(PlantError, match="sim_rate_hz: 10 Hz is below the record's rate_hz 32"):
         build(table, ROOT / "scenarios", 32.0)
+
+
+def test_a_trim_the_aircraft_does_not_hold_gives_no_truth(tmp_path, monkeypatch):
+    # CONTRACT.md's example condition: JSBSim trims the F-16 there and a 30 s record is linear,
+    # but left alone the trimmed aircraft departs after about two minutes, so the long
+    # frequency-response experiment measures the departure, not the small-signal response
+    table = {"kind": "jsbsim", "aircraft": "f16", "altitude_ft": 10000.0,
+             "airspeed_kcas": 400.0, "input_sign": -1.0}
+    monkeypatch.setenv("LOES_BENCH_CACHE", str(tmp_path))
+    departing = build(table, ROOT, RATE_HZ)
+    with pytest.raises(PlantError, match=r"is not a small-signal response: it changes by "
+                                         r"\d+% .*limit 5%.*does not hold this trim") as error:
+        departing.frequency_response(np.logspace(-1, 1, 8))
+    assert "\n" not in str(error.value)
+    assert not list(tmp_path.glob("jsbsim-fr-*"))  # nothing cached from the failed experiment

@@ -73,6 +73,10 @@ KIND = "jsbsim"
 _FT = 0.3048
 _KT = 1852.0 / 3600.0
 _FR_METHOD = "jsbsim-chirp-dft-v1"
+# Largest relative change of the measured response between the chirp amplitudes A and A/2 that
+# still counts as a small-signal (linear) response; the shipped F-16 condition measures 3e-4,
+# a chirp big enough to cross the elevator table's kink 2-4 % (frequency_response docstring).
+LINEARITY_LIMIT = 0.05
 
 DEFAULTS: dict = {
     "gamma_deg": 0.0,
@@ -925,6 +929,16 @@ class JsbsimPlant:
                     linearity_deviation_per_omega=per_omega.tolist(),
                     elapsed_s=time.perf_counter() - start, cached=False)
         self.response_info = info
+        if not info["linearity_deviation"] <= LINEARITY_LIMIT:
+            raise PlantError(
+                f"plant: the frequency response of {self._cfg.aircraft!r} at "
+                f"{self._cfg.condition_text()} is not a small-signal response: it changes by "
+                f"{info['linearity_deviation']:.0%} between chirp amplitudes "
+                f"{self._cfg.fr_amplitude:g} and {0.5 * self._cfg.fr_amplitude:g} (limit "
+                f"{LINEARITY_LIMIT:.0%}); the unexcited trim run's output strays up to "
+                f"{info['trim_run_excursion']:.3g} in the {info['chirp_s'] + info['tail_s']:.0f} s "
+                "experiment (the aircraft does not hold this trim); no truth can be measured "
+                "here, choose another flight condition")
         path.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".npz", delete=False) as out:
             np.savez(out, omega=omega, response=response, info=json.dumps(info))
@@ -966,6 +980,7 @@ class JsbsimPlant:
             y_transform = _dft(out - outs[0], omega, dt) * dt
             responses.append(y_transform / (amplitude * hold))  # the stepper applied the sign
         info = {"amplitude": cfg.fr_amplitude, "chirp_s": float(chirp_s),
+                "trim_run_excursion": float(np.abs(outs[0] - outs[0][0]).max()),
                 "tail_s": tail * dt, "chirp_band_rad_s": [float(w_lo), float(w_hi)],
                 "dt_s": dt, "method": _FR_METHOD}
         return responses[0], responses[1], info
