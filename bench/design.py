@@ -499,6 +499,10 @@ def tune(scenario_path, vary: list[str], objective: str = "relative-error",
     if base.prediction is None:
         raise ScenarioError(f"{sc.path}: the scenario's own input cannot be simulated and "
                             f"identified ({base.error})")
+    if max_limit_fraction is not None and base.prediction.limit_fraction is None:
+        raise ScenarioError(f"--max-limit-fraction: the {sc.cases[0].plant.get('kind')} plant of "
+                            f"{sc.path} reports no actuator limits, so the constraint cannot "
+                            "be checked")
     candidates = [_conditioned(sc, params, base, noise_model, equal_energy) for params in grid]
     limits = {"max_duration_s": max_duration_s, "max_amplitude": max_amplitude,
               "max_limit_fraction": max_limit_fraction}

@@ -247,3 +247,6 @@ def test_tune_rejects_range_on_text_key_and_nonpositive_limits(capsys):
     assert "takes text values" in capsys.readouterr().err
     assert main(["tune", scen, "--vary", "input.pulse_s=1:2:0.5", "--max-amplitude", "-1"]) == 2
     assert "--max-amplitude: must be positive" in capsys.readouterr().err
+    assert main(["tune", scen, "--vary", "input.pulse_s=1:2:0.5",
+                 "--max-limit-fraction", "0.1"]) == 2
+    assert "reports no actuator limits" in capsys.readouterr().err

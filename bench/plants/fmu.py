@@ -401,8 +401,16 @@ def build(table: dict, base_dir: Path, rate_hz: float) -> FmuPlant:
     sample_s = 1.0 / rate_hz
     step_s = float(table.get("step_s", sample_s))
     if not _divides(step_s, sample_s):
+        # the input is held over each record sample, so FMU steps must tile the sample time
+        finer = sample_s / math.ceil(sample_s / step_s - 1e-9)
+        rates = [1.0 / (k * step_s) for k in range(1, 50)]
+        near = sorted((r for r in rates if float(r).is_integer()),
+                      key=lambda r: abs(r - rate_hz))[:2]
+        hint = f"e.g. step_s = {finer:g}" + (
+            f", or record.rate_hz = {' or '.join(f'{r:g}' for r in near)} for this step"
+            if near else "")
         raise PlantError(f"{path}: plant.step_s: {step_s} s must divide the sample time "
-                         f"1/rate_hz = {sample_s} s")
+                         f"1/rate_hz = {sample_s} s ({hint})")
     fc = dict(table.get("flight_condition", {}))
     return FmuPlant(
         path=path,
