@@ -146,12 +146,38 @@ def cmd_identify(args) -> int:
     doc["data"] = {"file": str(args.data), "samples": len(record.time_s),
                    "rate_hz": 1.0 / record.dt, "duration_s": record.duration_s,
                    "hold": record.hold, "points": args.points,
-                   "remove_offset": args.remove_offset}
+                   "remove_offset": args.remove_offset,
+                   "columns": {"time": args.time, "input": args.input, "output": args.output}}
+    est_values = doc["estimate"]
+    if args.category is not None:
+        if None in (est_values.get(k) for k in _ESTIMATE_KEYS):
+            raise IdentificationError(f"{args.data}: no finite estimate to judge "
+                                      f"({doc['reason']})")
+        v = _level_verdict(est_values["zeta"], est_values["omega_rad_s"], est_values["tau_s"],
+                           est_values["inv_t_theta2_rad_s"], args.n_alpha, args.airspeed,
+                           args.category)
+        doc["verdict"] = v.to_dict()
+        doc["n_alpha_source"] = ("--n-alpha" if args.n_alpha is not None else
+                                 "V / (g T_theta2) from --airspeed and the LOES")
+    if args.report:
+        from bench.flight_report import write_identify_report
+
+        if None in (est_values.get(k) for k in loes_params()):
+            raise IdentificationError(f"{args.data}: no finite estimate to report "
+                                      f"({doc['reason']})")
+        doc, paths = write_identify_report(record, _clean(doc), args.report)
+        _log(f"identify: report {', '.join(str(p) for p in paths)}")
     if args.json:
         _emit_json(doc, args.json)
     if args.json != "-":
         _print_estimate(doc)
     return 0
+
+
+def loes_params():
+    from bench.identify.loes import PARAMS
+
+    return PARAMS
 
 
 def _print_estimate(doc):
@@ -249,13 +275,33 @@ def _estimate_values(path) -> dict:
 
 _VERDICT_OPTIONS = {"zeta": "--zeta", "omega_rad_s": "--omega", "tau_s": "--tau",
                     "n_alpha_g_per_rad": "--n-alpha (or --airspeed with --estimate)",
-                    "category": "--category", "inv_t_theta2_rad_s": "inv_t_theta2_rad_s"}
+                    "category": "--category", "inv_t_theta2_rad_s": "inv_t_theta2_rad_s",
+                    "airspeed_m_s": "--airspeed"}
 _ESTIMATE_KEYS = ("zeta", "omega_rad_s", "tau_s", "inv_t_theta2_rad_s")
 
 
-def cmd_verdict(args) -> int:
+def _level_verdict(zeta, omega, tau, inv_t, n_alpha, airspeed, category, estimate_file=None):
+    """MIL-STD-1797A verdict; n/alpha from ``--n-alpha``, else ``--airspeed`` with 1/T_theta2.
+    A bad value is a usage error naming the option (or the estimate file's field)."""
     from bench import verdict
 
+    try:
+        if n_alpha is None and airspeed is not None and inv_t is not None:
+            n_alpha = verdict.n_alpha_from_airspeed(airspeed, inv_t)
+        return verdict.verdict(zeta, omega, tau, n_alpha, category, inv_t_theta2_rad_s=inv_t)
+    except verdict.VerdictInputError as exc:
+        # the library names its parameters; say which option (or --estimate field) it was
+        text = str(exc)
+        for name, option in _VERDICT_OPTIONS.items():
+            if text.startswith(name + " "):
+                where = (f"{estimate_file}: {name}" if estimate_file and name in _ESTIMATE_KEYS
+                         else option)
+                text = f"{where}{text[len(name):]}"
+                break
+        raise _UsageError(text) from None
+
+
+def cmd_verdict(args) -> int:
     zeta, omega, tau, inv_t = args.zeta, args.omega, args.tau, None
     if args.estimate:
         est = _estimate_values(args.estimate)
@@ -265,21 +311,8 @@ def cmd_verdict(args) -> int:
                if v is None]
     if missing:
         raise _UsageError(f"{', '.join(missing)}: required (or give --estimate FILE)")
-    n_alpha = args.n_alpha
-    if n_alpha is None and args.airspeed is not None and inv_t is not None:
-        n_alpha = verdict.n_alpha_from_airspeed(args.airspeed, inv_t)
-    try:
-        v = verdict.verdict(zeta, omega, tau, n_alpha, args.category, inv_t_theta2_rad_s=inv_t)
-    except verdict.VerdictInputError as exc:
-        # the library names its parameters; say which option (or --estimate field) it was
-        text = str(exc)
-        for name, option in _VERDICT_OPTIONS.items():
-            if text.startswith(name + " "):
-                where = f"{args.estimate}: {name}" if args.estimate and name in _ESTIMATE_KEYS \
-                    else option
-                text = f"{where}{text[len(name):]}"
-                break
-        raise _UsageError(text) from None
+    v = _level_verdict(zeta, omega, tau, inv_t, args.n_alpha, args.airspeed, args.category,
+                       args.estimate)
     doc = v.to_dict()
     if args.json:
         _emit_json(doc, args.json)
@@ -445,6 +478,14 @@ def _parser() -> argparse.ArgumentParser:
     i.add_argument("--remove-offset", default="none", choices=_record_choices("OFFSETS"),
                    help="initial: subtract the first 0.5 s means (trim) from input and output")
     i.add_argument("--json", metavar="FILE|-")
+    i.add_argument("--report", metavar="DIR",
+                   help="write identify.md, identify.json and plots of the fit (time and "
+                        "frequency domain) into DIR")
+    i.add_argument("--category", choices=("A", "B", "C"),
+                   help="flight-phase category: add the MIL-STD-1797A levels of the LOES")
+    i.add_argument("--n-alpha", type=float, help="g/rad, for CAP (with --category)")
+    i.add_argument("--airspeed", type=float,
+                   help="m/s: n/alpha = V / (g T_theta2) from the LOES (with --category)")
     i.set_defaults(func=cmd_identify)
 
     t = sub.add_parser("truth", help="the LOES truth of a scenario's plant(s)")

@@ -1,0 +1,223 @@
+"""The report of one identification of a recorded manoeuvre (``loes-bench identify --report``).
+
+Before a LOES from flight data is believed, a flight-test engineer looks at three things besides
+the numbers and their error bars, and this report shows each:
+
+- **the time-domain fit**: the LOES driven by the measured input against the measured output,
+  the residual, and ``fit = 1 - |y - y_loes| / |y - mean(y)|`` (100 % is a perfect match);
+- **the frequency-domain fit**: the record's own response ``Y(w) / U(w)`` (the identifier's
+  transforms on its grid) against the LOES, with the MIL-STD-1797A mismatch ``J`` (Appendix A,
+  4.2.1.2: ``J = 20/n sum[(dG)^2 + 0.01745 (dphi)^2]``, see :mod:`bench.verdict`) over up to 30
+  log-spaced grid points where the input carries energy, and whether the ratio stays inside the
+  envelopes of maximum unnoticeable added dynamics. On a noisy record the measured response is
+  noisy and ``J`` counts that noise too: it bounds the mismatch from above;
+- **the excitation**: frequencies of the band where the input's spectrum is more than 26 dB
+  (a factor 20) below its peak are marked as poorly excited and left out of ``J``.
+
+And, given a flight-phase category, the MIL-STD-1797A levels of the identified LOES
+(:func:`bench.verdict.verdict`).
+
+The LOES output for the time-domain fit is simulated from rest: exactly with the hold for a held
+input (``hold = "zoh"``); for samples of a continuous input (``"none"``) as the response to the
+input interpolated linearly between samples (``scipy.signal.lsim``), delayed by ``tau`` with a
+cubic spline through the undelayed response.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from bench.fq import mismatch
+from bench.identify import loes
+from bench.identify.base import record_transforms, uniform_grid
+from bench.plants.tf import TfPlant
+from bench.plotting import pyplot, save_figure
+from bench.record import Record
+
+__all__ = ["loes_output", "fit_quality", "write_identify_report", "POOR_EXCITATION_RATIO",
+           "J_POINTS"]
+
+# Input spectrum more than this factor below its in-band peak: "poorly excited" (26 dB)
+POOR_EXCITATION_RATIO = 0.05
+# Frequencies for J: MIL-STD-1797A Appendix A 4.2.1.2 fits over "typically 20 to 30"
+# log-spaced points in 0.1-10 rad/s
+J_POINTS = 30
+
+
+def loes_output(theta, record: Record) -> np.ndarray:
+    """The LOES ``theta``'s response to the record's input, from rest (module docstring)."""
+    b1, b0, a1, a0, tau = (float(x) for x in theta[:5])
+    t, u = record.time_s - record.time_s[0], np.asarray(record.inputs, dtype=float)
+    if record.hold == "zoh":
+        return TfPlant(num=[b1, b0], den=[1.0, a1, a0], delay_s=tau).simulate(t, u).outputs
+    import scipy.interpolate
+    import scipy.signal
+
+    _, y0, _ = scipy.signal.lsim(([b1, b0], [1.0, a1, a0]), u, t, interp=True)
+    shifted = t - tau
+    y = scipy.interpolate.CubicSpline(t, y0)(np.clip(shifted, 0.0, None))
+    return np.where(shifted < 0.0, 0.0, y)
+
+
+def _log_picks(omega, n):
+    """Indices of up to ``n`` grid points nearest to log-spaced frequencies over the grid."""
+    targets = np.geomspace(omega[0], omega[-1], n)
+    return np.unique(np.abs(omega[None, :] - targets[:, None]).argmin(axis=1))
+
+
+def fit_quality(theta, record: Record, band_rad_s, points: int) -> dict:
+    """Time- and frequency-domain fit of the LOES ``theta`` to ``record`` (module docstring)."""
+    y = np.asarray(record.outputs, dtype=float)
+    y_loes = loes_output(theta, record)
+    resid = y - y_loes
+    spread = float(np.linalg.norm(y - y.mean()))
+    omega = uniform_grid(band_rad_s, points)
+    u_tr, y_tr = record_transforms(record, omega)
+    excited = np.abs(u_tr) >= POOR_EXCITATION_RATIO * np.abs(u_tr).max()
+    picks = _log_picks(omega, J_POINTS)
+    picks = picks[excited[picks]]
+    measured = y_tr / u_tr
+    out = {
+        "time_fit_percent": 100.0 * (1.0 - float(np.linalg.norm(resid)) / spread)
+        if spread > 0 else None,
+        "residual_rms": float(np.sqrt(np.mean(resid**2))),
+        "output_rms": float(np.sqrt(np.mean(y**2))),
+        "poorly_excited_rad_s": [round(float(w), 3) for w in omega[~excited]],
+        "j_points": int(len(picks)),
+    }
+    if len(picks) >= 2:
+        m = mismatch(theta, omega[picks], measured[picks])
+        out.update(mil_std_J_measured=m["cost_J"], within_envelopes=m["within_envelopes"],
+                   fraction_within_envelopes=m["fraction_within"],
+                   outside_envelopes_rad_s=m["outside_rad_s"])
+    return out, {"omega": omega, "measured": measured, "excited": excited, "picks": picks,
+                 "y_loes": y_loes}
+
+
+def _ci(value, se):
+    if value is None or se is None or not math.isfinite(se):
+        return ""
+    return f"{value - 1.96 * se:.4g} .. {value + 1.96 * se:.4g}"
+
+
+def _markdown(doc: dict) -> str:
+    data, fit, est, se = doc["data"], doc["fit"], doc["estimate"], doc["std_error"]
+    units = {"tau_s": "s", "omega_rad_s": "rad/s", "inv_t_theta2_rad_s": "rad/s"}
+    lines = [f"# LOES identification of `{data['file']}`", "",
+             "## Record", "",
+             f"- Columns: time `{data['columns']['time']}`, input `{data['columns']['input']}`, "
+             f"output `{data['columns']['output']}`; {data['samples']} samples at "
+             f"{data['rate_hz']:.6g} samples/s, {data['duration_s']:.6g} s.",
+             f"- Input hold: `{data['hold']}`; offsets removed: `{data['remove_offset']}`.", "",
+             "## Identifier", "",
+             f"- `{doc['method']}` over {doc['band_rad_s'][0]:g}-{doc['band_rad_s'][1]:g} rad/s "
+             f"on {data['points']} uniform points; converged: {doc['converged']} "
+             f"({doc['reason']}), {doc['iterations']} iterations, cost {doc['cost']:.6g}.", "",
+             "## Estimate", "",
+             "Standard errors as the identifier reports them (white output noise assumed); "
+             "95 % interval = estimate +- 1.96 standard errors.", "",
+             "| parameter | estimate | standard error | 95 % interval |", "|---|---|---|---|"]
+    for key, value in est.items():
+        s = se.get(key)
+        unit = f" ({units[key]})" if key in units else ""
+        lines.append(f"| {key}{unit} | {value:.6g} | {'' if s is None else f'{s:.3g}'} | "
+                     f"{_ci(value, s)} |" if value is not None else f"| {key} | n/a | | |")
+    lines += ["", "## Fit", ""]
+    if fit.get("time_fit_percent") is not None:
+        lines.append(f"- Time domain: fit {fit['time_fit_percent']:.1f} % "
+                     "(1 - |y - y_loes| / |y - mean y|); residual RMS "
+                     f"{fit['residual_rms']:.4g} against output RMS {fit['output_rms']:.4g}.")
+    if "mil_std_J_measured" in fit:
+        env = ("inside the envelopes of maximum unnoticeable added dynamics at every point"
+               if fit["within_envelopes"] else
+               f"outside the envelopes at {', '.join(map(str, fit['outside_envelopes_rad_s']))}"
+               " rad/s")
+        lines.append(f"- Frequency domain: MIL-STD-1797A J = {fit['mil_std_J_measured']:.3g} "
+                     f"against the record's own response Y/U over {fit['j_points']} log-spaced "
+                     f"well-excited grid points; measured / LOES {env}. The measured response "
+                     "carries the record's noise, so J bounds the LOES mismatch from above.")
+    poor = fit.get("poorly_excited_rad_s") or []
+    lines.append("- Excitation: " + (
+        f"{len(poor)} of {data['points']} grid points have an input spectrum more than 26 dB "
+        f"below its peak ({poor[0]:g}-{poor[-1]:g} rad/s among them); they are left out of J."
+        if poor else "the input spectrum stays within 26 dB of its peak over the whole band."))
+    v = doc.get("verdict")
+    if v:
+        lines += ["", "## Flying qualities (MIL-STD-1797A)", "",
+                  f"Category {v['category']}: **Level {v['level']}** overall "
+                  f"({', '.join(f'{k} Level {lv}' for k, lv in v['criteria'].items())}); "
+                  f"n/alpha {v['inputs']['n_alpha_g_per_rad']:.4g} g/rad "
+                  f"({doc.get('n_alpha_source', 'given')}). Criteria and their sources: "
+                  "`bench/verdict.py`."]
+    lines += ["", "Plots: `identify_time.png` (input, output, LOES, residual), "
+              "`identify_bode.png` (measured response and LOES).", ""]
+    return "\n".join(lines)
+
+
+def _plots(record, doc, curves, out_dir) -> list[Path]:
+    plt = pyplot()
+    t = record.time_s
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    axes[0].plot(t, record.inputs, lw=1)
+    axes[0].set_ylabel(doc["data"]["columns"]["input"])
+    axes[1].plot(t, record.outputs, lw=1, label="measured")
+    axes[1].plot(t, curves["y_loes"], lw=1.2, label="LOES")
+    axes[1].set_ylabel(doc["data"]["columns"]["output"])
+    axes[1].legend(fontsize=8)
+    axes[2].plot(t, record.outputs - curves["y_loes"], lw=0.8, color="0.3")
+    axes[2].set_ylabel("residual")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fit = doc["fit"].get("time_fit_percent")
+    fig.suptitle(f"{Path(doc['data']['file']).name}: {doc['method']}"
+                 + (f", fit {fit:.1f} %" if fit is not None else ""), fontsize=10)
+    paths = save_figure(fig, out_dir, "identify_time", tight=True)
+
+    omega, h, excited, picks = (curves[k] for k in ("omega", "measured", "excited", "picks"))
+    theta = np.array([doc["estimate"][k] for k in loes.PARAMS])
+    g = loes.response(theta, omega)
+    fig, (ax_g, ax_p) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for mask, style, label in ((excited, "o", "measured Y/U"),
+                               (~excited, "x", "poorly excited")):
+        ax_g.semilogx(omega[mask], 20 * np.log10(np.abs(h[mask])), style, ms=2.5, color="C0"
+                      if style == "o" else "0.6", label=label)
+        ax_p.semilogx(omega[mask], np.degrees(np.unwrap(np.angle(h)))[mask], style, ms=2.5,
+                      color="C0" if style == "o" else "0.6")
+    ax_g.semilogx(omega[picks], 20 * np.log10(np.abs(h[picks])), "s", ms=4, mfc="none",
+                  color="C2", label="points of J")
+    ax_g.semilogx(omega, 20 * np.log10(np.abs(g)), "-", color="C1", label="LOES")
+    ax_p.semilogx(omega, np.degrees(np.unwrap(np.angle(g))), "-", color="C1")
+    ax_g.set_ylabel("gain (dB)")
+    ax_p.set_ylabel("phase (deg)")
+    ax_p.set_xlabel("frequency (rad/s)")
+    ax_g.legend(fontsize=8)
+    from matplotlib.ticker import NullFormatter
+
+    for ax in (ax_g, ax_p):
+        ax.grid(alpha=0.3, which="both")
+        ax.xaxis.set_minor_formatter(NullFormatter())
+    j = doc["fit"].get("mil_std_J_measured")
+    fig.suptitle(f"{Path(doc['data']['file']).name}: measured response and LOES"
+                 + (f", J = {j:.3g}" if j is not None else ""), fontsize=10)
+    return paths + save_figure(fig, out_dir, "identify_bode", tight=True)
+
+
+def write_identify_report(record: Record, doc: dict, out_dir) -> tuple[dict, list[Path]]:
+    """Add ``fit`` to the identify document ``doc`` and write ``identify.md``,
+    ``identify.json`` and the plots into ``out_dir``; returns the document and the paths."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    theta = np.array([doc["estimate"][k] for k in loes.PARAMS], dtype=float)
+    fit, curves = fit_quality(theta, record, tuple(doc["band_rad_s"]), doc["data"]["points"])
+    doc = {**doc, "fit": fit}
+    paths = _plots(record, doc, curves, out_dir)
+    md = out_dir / "identify.md"
+    md.write_text(_markdown(doc))
+    js = out_dir / "identify.json"
+    js.write_text(json.dumps(doc, indent=2, default=float) + "\n")
+    return doc, [md, js, *paths]
