@@ -288,3 +288,46 @@ def test_n_alpha_measured_from_the_record_channels():
     info = harness._case_info(prep)
     assert info["flight_condition"]["n_alpha_g_per_rad"] == n_alpha
     assert info["flight_condition"]["n_alpha_source"].startswith("measured")
+
+
+@pytest.fixture(scope="module")
+def crashing_fmu(tmp_path_factory) -> Path:
+    """The shipped model with one change: fmi2DoStep dereferences NULL after t = 1 s."""
+    work = tmp_path_factory.mktemp("crash")
+    model = work / "pitch_fbw"
+    shutil.copytree(MODEL_DIR, model)
+    source = model / "sources" / "pitch_fbw.c"
+    text = source.read_text()
+    anchor = "    long n, i;\n    (void)noSetFMUStatePriorToCurrentPoint;\n"  # in fmi2DoStep
+    assert text.count(anchor) == 1
+    source.write_text(text.replace(anchor, anchor + "    if (currentCommunicationPoint > 1.0)"
+                                   " { volatile int *p = 0; *p = 1; }\n"))
+    return build_fmu(work / "crash.fmu", force=True, model_dir=model)
+
+
+@pytest.mark.parametrize("fmi_type", ["CoSimulation"])
+def test_an_fmu_that_segfaults_is_a_plant_error_not_a_dead_process(table, crashing_fmu,
+                                                                   fmi_type, tmp_path, capsys):
+    time_s = _time(5.0)
+    u = _small_input(time_s)
+    with fmu.build(table | {"path": str(crashing_fmu), "fmi_type": fmi_type}, Path("."),
+                   RATE_HZ) as plant:
+        with pytest.raises(PlantError, match=r"crash\.fmu: the FMU crashed \(signal SIGSEGV\) "
+                                             r"while simulating output 'q'"):
+            plant.simulate(time_s, u)
+    with fmu.build(table, Path("."), RATE_HZ) as plant:  # this process lives on
+        assert np.all(np.isfinite(plant.simulate(time_s, u).outputs))
+    # and a study on it is one line, exit 2, nothing written
+    from bench.cli import main
+
+    scenario = tmp_path / "crash.toml"
+    scenario.write_text(
+        'schema_version = 1\nname = "crash"\nseed = 0\nseeds = 2\n'
+        f'[plant]\nkind = "fmu"\npath = "{crashing_fmu}"\ninput = "stick"\noutput = "q"\n'
+        '[input]\nkind = "doublet"\namplitude = 0.05\npulse_s = 1.0\n'
+        '[record]\nrate_hz = 32.0\nduration_s = 10.0\n[noise]\nlevel = 0.1\n')
+    capsys.readouterr()
+    assert main(["run", str(scenario), "--out", str(tmp_path / "out"), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the FMU crashed (signal SIGSEGV)" in err
+    assert not (tmp_path / "out").exists()

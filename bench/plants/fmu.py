@@ -60,6 +60,7 @@ import difflib
 import hashlib
 import math
 import shutil
+import sys
 import tempfile
 import time
 import tomllib
@@ -595,7 +596,44 @@ class FmuPlant:
     # -- simulation
 
     def _run(self, time_s: np.ndarray, inputs: np.ndarray, step_s: float) -> np.ndarray:
-        """Raw FMPy result sampled at every communication step (structured array)."""
+        """Raw FMPy result sampled at every communication step (structured array).
+
+        The FMU runs in a forked child process where the platform forks (Linux): its native
+        code can crash (a segmentation fault in ``fmi2DoStep``), and that must end in a clear
+        error, not take the study down. The child inherits the extracted FMU and returns the
+        result through a pipe (bit-identical to a run in this process; ~7 ms per run more).
+        """
+        import multiprocessing
+        import signal
+
+        if not _ISOLATE or multiprocessing.current_process().daemon:  # daemons may not fork
+            return self._run_here(time_s, inputs, step_s)
+
+        ctx = multiprocessing.get_context("fork")
+        receive, send = ctx.Pipe(duplex=False)
+        child = ctx.Process(target=_run_in_child, args=(self, time_s, inputs, step_s, send),
+                            daemon=True)
+        child.start()
+        send.close()
+        try:
+            status, payload = receive.recv()
+        except EOFError:  # the child died before it could answer
+            status, payload = None, None
+        finally:
+            receive.close()
+            child.join()
+        if status == "ok":
+            return payload
+        if status == "error":
+            raise payload
+        code = child.exitcode
+        how = (f"signal {signal.Signals(-code).name}" if code is not None and code < 0
+               else f"exit code {code}")
+        raise PlantError(f"{self.path}: the FMU crashed ({how}) while simulating output "
+                         f"{self.output_name!r}; its own native code failed, not the bench")
+
+    def _run_here(self, time_s: np.ndarray, inputs: np.ndarray, step_s: float) -> np.ndarray:
+        """:meth:`_run` in this process."""
         from fmpy import simulate_fmu
 
         signal = _held_signal(self.input_name, time_s, inputs)
@@ -740,6 +778,25 @@ class FmuPlant:
             "reference_mismatch": list(self.reference_mismatch),
             "flight_condition": dataclasses.asdict(self.flight_condition),
         }
+
+
+_ISOLATE = sys.platform.startswith("linux")
+
+
+def _run_in_child(plant: FmuPlant, time_s, inputs, step_s, send) -> None:
+    """Child side of :meth:`FmuPlant._run`: one run, its result or its PlantError back."""
+    import faulthandler
+
+    faulthandler.disable()  # a crash here is the parent's to report, in one line
+    try:
+        send.send(("ok", plant._run_here(time_s, inputs, step_s)))
+    except PlantError as exc:
+        send.send(("error", exc))
+    except BaseException as exc:  # anything else: as a PlantError, never a silent death
+        send.send(("error", PlantError(f"{plant.path}: simulation failed in the FMU's process: "
+                                       f"{type(exc).__name__}: {exc}")))
+    finally:
+        send.close()
 
 
 def _held_signal(name: str, time_s: np.ndarray, inputs: np.ndarray) -> np.ndarray:
