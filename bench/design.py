@@ -609,6 +609,11 @@ def format_table(doc: dict, rows: int = 15) -> str:
     out = [f"{doc['scenario']}: objective {doc['objective']} (smaller is better), "
            f"{len(doc['candidates'])} candidates, Monte Carlo x {doc['mc_seeds']} on the best"]
     out += [fmt.format(*head), *(fmt.format(*r) for r in lines)]
+    checked = sum(1 for c in doc["candidates"] if c.get("monte_carlo"))
+    if checked and checked < len(doc["candidates"]):
+        out.append(f"ranks 1-{checked}: the {checked} best predicted feasible candidates, "
+                   "checked by Monte Carlo and ranked by its objective; the rest ranked by "
+                   "prediction (MC and prediction differ by the Monte Carlo scatter)")
     if len(doc["candidates"]) > rows:
         out.append(f"... {len(doc['candidates']) - rows} more in the JSON document")
     rot = doc.get("rule_of_thumb")
