@@ -19,22 +19,11 @@ class _UsageError(BenchError):
     pass
 
 
-def _clean(obj):
-    """JSON-safe: NaN/inf -> null, numpy scalars -> Python."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if hasattr(obj, "item") and not isinstance(obj, (str, bytes)):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def _emit_json(doc, target):
     """Write one JSON document to ``target`` ('-' for stdout); atomically for a file."""
-    text = json.dumps(_clean(doc), indent=2, sort_keys=False) + "\n"
+    from bench.jsonio import dumps
+
+    text = dumps(doc)
     if target == "-":
         sys.stdout.write(text)
         return
@@ -43,24 +32,25 @@ def _emit_json(doc, target):
 
 def _write_text(target, text):
     """Write ``text`` to the file ``target`` atomically (a ``.part`` file, then renamed)."""
-    path = Path(target)
+    from bench.jsonio import write_text_atomic
+
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".part")
-        tmp.write_text(text)
-        tmp.replace(path)
+        write_text_atomic(target, text)
     except OSError as exc:
         raise _UsageError(f"{target}: cannot write the file ({exc.strerror or exc})") from None
 
 
-def _check_output(target, option):
-    """Before any work: an output file path that cannot be written is a usage error."""
+def _check_output(target, option, folder=False):
+    """Before any work: an output path (a file, or a ``folder``) that cannot be written is a
+    usage error."""
     if not target or target == "-":
         return
     path = Path(target)
-    if path.is_dir():
+    if folder and path.exists() and not path.is_dir():
+        raise _UsageError(f"{option} {target}: exists and is not a folder")
+    if not folder and path.is_dir():
         raise _UsageError(f"{option} {target}: is a folder; give a file path")
-    parent = path.parent
+    parent = path if folder else path.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not parent.is_dir():
@@ -149,35 +139,35 @@ def cmd_identify(args) -> int:
                    "remove_offset": args.remove_offset,
                    "columns": {"time": args.time, "input": args.input, "output": args.output}}
     est_values = doc["estimate"]
+    if args.category is None and (args.n_alpha is not None or args.airspeed is not None):
+        raise _UsageError("--n-alpha and --airspeed are for the verdict: give --category too")
     if args.category is not None:
         if None in (est_values.get(k) for k in _ESTIMATE_KEYS):
             raise IdentificationError(f"{args.data}: no finite estimate to judge "
                                       f"({doc['reason']})")
         v = _level_verdict(est_values["zeta"], est_values["omega_rad_s"], est_values["tau_s"],
                            est_values["inv_t_theta2_rad_s"], args.n_alpha, args.airspeed,
-                           args.category)
+                           args.category, f"{args.data}: the identified LOES's")
         doc["verdict"] = v.to_dict()
         doc["n_alpha_source"] = ("--n-alpha" if args.n_alpha is not None else
                                  "V / (g T_theta2) from --airspeed and the LOES")
     if args.report:
         from bench.flight_report import write_identify_report
 
-        if None in (est_values.get(k) for k in loes_params()):
-            raise IdentificationError(f"{args.data}: no finite estimate to report "
-                                      f"({doc['reason']})")
-        doc, paths = write_identify_report(record, _clean(doc), args.report)
+        try:
+            doc, paths = write_identify_report(record, doc, args.report)
+        except OSError as exc:
+            raise _UsageError(f"--report {args.report}: cannot write the report "
+                              f"({exc.strerror or exc})") from None
         _log(f"identify: report {', '.join(str(p) for p in paths)}")
+        if doc["fit"].get("skipped"):
+            _log(f"identify: no fit in the report: {doc['fit']['skipped']}")
     if args.json:
         _emit_json(doc, args.json)
     if args.json != "-":
         _print_estimate(doc)
     return 0
 
-
-def loes_params():
-    from bench.identify.loes import PARAMS
-
-    return PARAMS
 
 
 def _print_estimate(doc):
@@ -274,15 +264,16 @@ def _estimate_values(path) -> dict:
 
 
 _VERDICT_OPTIONS = {"zeta": "--zeta", "omega_rad_s": "--omega", "tau_s": "--tau",
-                    "n_alpha_g_per_rad": "--n-alpha (or --airspeed with --estimate)",
+                    "n_alpha_g_per_rad": "--n-alpha (or --airspeed)",
                     "category": "--category", "inv_t_theta2_rad_s": "inv_t_theta2_rad_s",
                     "airspeed_m_s": "--airspeed"}
 _ESTIMATE_KEYS = ("zeta", "omega_rad_s", "tau_s", "inv_t_theta2_rad_s")
 
 
-def _level_verdict(zeta, omega, tau, inv_t, n_alpha, airspeed, category, estimate_file=None):
+def _level_verdict(zeta, omega, tau, inv_t, n_alpha, airspeed, category, estimate_from=None):
     """MIL-STD-1797A verdict; n/alpha from ``--n-alpha``, else ``--airspeed`` with 1/T_theta2.
-    A bad value is a usage error naming the option (or the estimate file's field)."""
+    A bad value is a usage error naming the option, or for a value of the estimate
+    ``estimate_from`` (``"FILE:"`` of ``--estimate``, or the identified LOES) and the field."""
     from bench import verdict
 
     try:
@@ -294,7 +285,7 @@ def _level_verdict(zeta, omega, tau, inv_t, n_alpha, airspeed, category, estimat
         text = str(exc)
         for name, option in _VERDICT_OPTIONS.items():
             if text.startswith(name + " "):
-                where = (f"{estimate_file}: {name}" if estimate_file and name in _ESTIMATE_KEYS
+                where = (f"{estimate_from} {name}" if estimate_from and name in _ESTIMATE_KEYS
                          else option)
                 text = f"{where}{text[len(name):]}"
                 break
@@ -312,7 +303,7 @@ def cmd_verdict(args) -> int:
     if missing:
         raise _UsageError(f"{', '.join(missing)}: required (or give --estimate FILE)")
     v = _level_verdict(zeta, omega, tau, inv_t, args.n_alpha, args.airspeed, args.category,
-                       args.estimate)
+                       f"{args.estimate}:" if args.estimate else None)
     doc = v.to_dict()
     if args.json:
         _emit_json(doc, args.json)
@@ -588,6 +579,12 @@ def main(argv=None) -> int:
     try:
         for attr, option in (("json", "--json"), ("to", "--to")):
             _check_output(getattr(args, attr, None), option)
+        if args.command == "perf":
+            _check_output(args.out, "--out")
+        elif args.command in ("run", "tune"):
+            _check_output(args.out, "--out", folder=True)
+        elif args.command == "identify":
+            _check_output(args.report, "--report", folder=True)
         return args.func(args)
     except BenchError as exc:
         for line in str(exc).splitlines() or [type(exc).__name__]:

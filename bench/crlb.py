@@ -13,8 +13,14 @@ A frequency-domain identifier sees only its band. ``band_rad_s`` gives the bound
 DFT bins inside the band: by Parseval, ``sum_k s_k s_k^T = (1/N) sum_m S_m S_m^H`` over all N bins
 ``S_m`` of the sensitivities, and the bins are independent for white noise, so the in-band
 information is the same sum over the bins with ``|omega_m|`` in the band. With a band covering
-0 to Nyquist it equals the whole-record bound. It is what no unbiased estimator that uses only
-the in-band data can beat; the gap between the two bounds is the information outside the band.
+0 to Nyquist it equals the whole-record bound; the gap between the two is the information outside
+the band. It is the bound of an estimator that uses the band's DFT bins (as ``fft-ls`` does), and
+the yardstick of any band-limited fit. It is not strictly one for ``czt-eem-oem``: its zoom
+transform on a grid finer than the bins also picks up leakage from just outside the band: the
+bound of the data it sees (its 200 grid points, ``(A s)^T (A A^T)^+ (A s) / sigma^2`` with ``A``
+the transform) is 1.5-2 % lower for the Table 2 records (tau at 30 % noise: 14.4 against 14.65 ms
+for the 3-2-1-1, 6.7-6.76 against 6.85 ms for the sweep, stable to the pseudo-inverse's cut-off),
+so an efficiency against the in-band bound may come out a little above 1.
 """
 
 from __future__ import annotations
@@ -86,7 +92,13 @@ def crlb_bands(theta, time_s, inputs, sigma, bands) -> list[dict]:
         if not np.isfinite(fisher).all():  # sensitivities overflowed (a LOES far off): no bound
             out.append({})
             continue
-        cov = np.linalg.pinv(fisher)
+        # a band with too few bins cannot inform all five parameters: no bound, not a
+        # pseudo-inverse's false one
+        scale = np.sqrt(np.outer(np.diag(fisher), np.diag(fisher)))
+        if not (np.diag(fisher) > 0).all() or np.linalg.cond(fisher / scale) > 1e12:
+            out.append({})
+            continue
+        cov = np.linalg.inv(fisher)
         bound = dict(zip(loes.PARAMS, (float(np.sqrt(max(c, 0))) for c in np.diag(cov)),
                          strict=True))
         bound.update(loes.derived_std(theta, cov))

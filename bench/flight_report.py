@@ -8,9 +8,10 @@ the numbers and their error bars, and this report shows each:
 - **the frequency-domain fit**: the record's own response ``Y(w) / U(w)`` (the identifier's
   transforms on its grid) against the LOES, with the MIL-STD-1797A mismatch ``J`` (Appendix A,
   4.2.1.2: ``J = 20/n sum[(dG)^2 + 0.01745 (dphi)^2]``, see :mod:`bench.verdict`) over up to 30
-  log-spaced grid points where the input carries energy, and whether the ratio stays inside the
-  envelopes of maximum unnoticeable added dynamics. On a noisy record the measured response is
-  noisy and ``J`` counts that noise too: it bounds the mismatch from above;
+  grid points nearest to log-spaced frequencies where the input carries energy, and whether the
+  ratio stays inside the envelopes of maximum unnoticeable added dynamics. The measured response
+  carries the record's noise: it adds to ``J`` on average (a perfect LOES on a noisy record has
+  ``J > 0``) and can put single points outside the envelopes, so both read as an upper estimate;
 - **the excitation**: frequencies of the band where the input's spectrum is more than 26 dB
   (a factor 20) below its peak are marked as poorly excited and left out of ``J``.
 
@@ -20,13 +21,20 @@ And, given a flight-phase category, the MIL-STD-1797A levels of the identified L
 The LOES output for the time-domain fit is simulated from rest: exactly with the hold for a held
 input (``hold = "zoh"``); for samples of a continuous input (``"none"``) as the response to the
 input interpolated linearly between samples (``scipy.signal.lsim``), delayed by ``tau`` with a
-cubic spline through the undelayed response.
+cubic spline through the undelayed response. Where the identifier modelled a record that does not
+start or end at rest (end terms ``p1 s + p0 - e^{-sT} (q1 s + q0)`` over the LOES denominator,
+:mod:`bench.identify.czt_eem_oem`), the free response ``(p1 s + p0) / (s^2 + a1 s + a0)`` from the
+initial state is added in time, and both end terms are taken out of the measured ``Y`` before
+``Y / U``. A LOES that did not converge or is not stable (``a1 < 0`` or ``a0 <= 0``) gets no fit:
+its simulation means nothing.
 """
 
 from __future__ import annotations
 
-import json
 import math
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -34,12 +42,14 @@ import numpy as np
 from bench.fq import mismatch
 from bench.identify import loes
 from bench.identify.base import record_transforms, uniform_grid
+from bench.identify.czt_eem_oem import _end_columns
+from bench.jsonio import dumps, write_text_atomic
 from bench.plants.tf import TfPlant
 from bench.plotting import pyplot, save_figure
 from bench.record import Record
 
-__all__ = ["loes_output", "fit_quality", "write_identify_report", "POOR_EXCITATION_RATIO",
-           "J_POINTS"]
+__all__ = ["loes_output", "fit_quality", "usable", "write_identify_report",
+           "POOR_EXCITATION_RATIO", "J_POINTS"]
 
 # Input spectrum more than this factor below its in-band peak: "poorly excited" (26 dB)
 POOR_EXCITATION_RATIO = 0.05
@@ -48,19 +58,38 @@ POOR_EXCITATION_RATIO = 0.05
 J_POINTS = 30
 
 
-def loes_output(theta, record: Record) -> np.ndarray:
-    """The LOES ``theta``'s response to the record's input, from rest (module docstring)."""
-    b1, b0, a1, a0, tau = (float(x) for x in theta[:5])
-    t, u = record.time_s - record.time_s[0], np.asarray(record.inputs, dtype=float)
-    if record.hold == "zoh":
-        return TfPlant(num=[b1, b0], den=[1.0, a1, a0], delay_s=tau).simulate(t, u).outputs
+def loes_output(theta, record: Record, end_values=None) -> np.ndarray:
+    """The LOES ``theta``'s response to the record's input (module docstring): from rest, plus
+    the free response of the initial state where ``end_values`` ``[p1, p0, q1, q0]`` are given."""
     import scipy.interpolate
     import scipy.signal
 
-    _, y0, _ = scipy.signal.lsim(([b1, b0], [1.0, a1, a0]), u, t, interp=True)
-    shifted = t - tau
-    y = scipy.interpolate.CubicSpline(t, y0)(np.clip(shifted, 0.0, None))
-    return np.where(shifted < 0.0, 0.0, y)
+    b1, b0, a1, a0, tau = (float(x) for x in theta[:5])
+    t, u = record.time_s - record.time_s[0], np.asarray(record.inputs, dtype=float)
+    if record.hold == "zoh":
+        y = TfPlant(num=[b1, b0], den=[1.0, a1, a0], delay_s=tau).simulate(t, u).outputs
+    else:
+        _, y0, _ = scipy.signal.lsim(([b1, b0], [1.0, a1, a0]), u, t, interp=True)
+        shifted = t - tau
+        y = scipy.interpolate.CubicSpline(t, y0)(np.clip(shifted, 0.0, None))
+        y = np.where(shifted < 0.0, 0.0, y)
+    if end_values is not None:
+        p1, p0 = (float(x) for x in end_values[:2])
+        _, free = scipy.signal.impulse(([p1, p0], [1.0, a1, a0]), T=t)
+        y = y + free
+    return y
+
+
+def usable(doc: dict) -> str | None:
+    """Why the identified LOES of ``doc`` cannot be simulated for a fit, or None."""
+    est = doc["estimate"]
+    if any(est.get(k) is None for k in loes.PARAMS):
+        return f"no finite estimate ({doc['reason']})"
+    if not doc["converged"]:
+        return f"the fit did not converge ({doc['reason']})"
+    if est["a1"] < 0 or est["a0"] <= 0:
+        return f"the LOES is not stable (a1 = {est['a1']:.4g}, a0 = {est['a0']:.4g})"
+    return None
 
 
 def _log_picks(omega, n):
@@ -69,14 +98,19 @@ def _log_picks(omega, n):
     return np.unique(np.abs(omega[None, :] - targets[:, None]).argmin(axis=1))
 
 
-def fit_quality(theta, record: Record, band_rad_s, points: int) -> dict:
-    """Time- and frequency-domain fit of the LOES ``theta`` to ``record`` (module docstring)."""
+def fit_quality(theta, record: Record, band_rad_s, points: int, end_values=None) -> dict:
+    """Time- and frequency-domain fit of the LOES ``theta`` to ``record`` (module docstring);
+    ``end_values``: the identifier's end terms ``[p1, p0, q1, q0]``, if it used them."""
     y = np.asarray(record.outputs, dtype=float)
-    y_loes = loes_output(theta, record)
+    y_loes = loes_output(theta, record, end_values)
     resid = y - y_loes
     spread = float(np.linalg.norm(y - y.mean()))
     omega = uniform_grid(band_rad_s, points)
     u_tr, y_tr = record_transforms(record, omega)
+    if end_values is not None:
+        s = 1j * omega
+        y_tr = y_tr - (_end_columns(s, record.duration_s) @ np.asarray(end_values, float)) / (
+            s * s + theta[2] * s + theta[3])
     excited = np.abs(u_tr) >= POOR_EXCITATION_RATIO * np.abs(u_tr).max()
     picks = _log_picks(omega, J_POINTS)
     picks = picks[excited[picks]]
@@ -104,6 +138,15 @@ def _ci(value, se):
     return f"{value - 1.96 * se:.4g} .. {value + 1.96 * se:.4g}"
 
 
+def _grid_text(doc) -> str:
+    data = doc["data"]
+    band = f"{doc['band_rad_s'][0]:g}-{doc['band_rad_s'][1]:g} rad/s"
+    if doc["method"] == "fft-ls":
+        return f"over {band} on the record's FFT bins (the report's response: {data['points']} " \
+               "uniform points)"
+    return f"over {band} on {data['points']} uniform points"
+
+
 def _markdown(doc: dict) -> str:
     data, fit, est, se = doc["data"], doc["fit"], doc["estimate"], doc["std_error"]
     units = {"tau_s": "s", "omega_rad_s": "rad/s", "inv_t_theta2_rad_s": "rad/s"}
@@ -112,10 +155,11 @@ def _markdown(doc: dict) -> str:
              f"- Columns: time `{data['columns']['time']}`, input `{data['columns']['input']}`, "
              f"output `{data['columns']['output']}`; {data['samples']} samples at "
              f"{data['rate_hz']:.6g} samples/s, {data['duration_s']:.6g} s.",
-             f"- Input hold: `{data['hold']}`; offsets removed: `{data['remove_offset']}`.", "",
+             f"- Input hold: `{data['hold']}`; offsets removed: `{data['remove_offset']}`"
+             + ("; the record does not start or end at rest: the identifier modelled its end "
+                "transients (end terms)." if doc.get("end_terms") else "."), "",
              "## Identifier", "",
-             f"- `{doc['method']}` over {doc['band_rad_s'][0]:g}-{doc['band_rad_s'][1]:g} rad/s "
-             f"on {data['points']} uniform points; converged: {doc['converged']} "
+             f"- `{doc['method']}` {_grid_text(doc)}; converged: {doc['converged']} "
              f"({doc['reason']}), {doc['iterations']} iterations, cost {doc['cost']:.6g}.", "",
              "## Estimate", "",
              "Standard errors as the identifier reports them (white output noise assumed); "
@@ -125,26 +169,32 @@ def _markdown(doc: dict) -> str:
         s = se.get(key)
         unit = f" ({units[key]})" if key in units else ""
         lines.append(f"| {key}{unit} | {value:.6g} | {'' if s is None else f'{s:.3g}'} | "
-                     f"{_ci(value, s)} |" if value is not None else f"| {key} | n/a | | |")
+                     f"{_ci(value, s)} |" if value is not None else f"| {key}{unit} | n/a | | |")
     lines += ["", "## Fit", ""]
+    if fit.get("skipped"):
+        lines.append(f"- No fit shown: {fit['skipped']}.")
     if fit.get("time_fit_percent") is not None:
         lines.append(f"- Time domain: fit {fit['time_fit_percent']:.1f} % "
                      "(1 - |y - y_loes| / |y - mean y|); residual RMS "
                      f"{fit['residual_rms']:.4g} against output RMS {fit['output_rms']:.4g}.")
-    if "mil_std_J_measured" in fit:
+    if fit.get("mil_std_J_measured") is not None:
         env = ("inside the envelopes of maximum unnoticeable added dynamics at every point"
                if fit["within_envelopes"] else
                f"outside the envelopes at {', '.join(map(str, fit['outside_envelopes_rad_s']))}"
                " rad/s")
         lines.append(f"- Frequency domain: MIL-STD-1797A J = {fit['mil_std_J_measured']:.3g} "
-                     f"against the record's own response Y/U over {fit['j_points']} log-spaced "
-                     f"well-excited grid points; measured / LOES {env}. The measured response "
-                     "carries the record's noise, so J bounds the LOES mismatch from above.")
+                     f"against the record's own response Y/U at {fit['j_points']} well-excited "
+                     f"grid points nearest to log-spaced frequencies; measured / LOES {env}. "
+                     "The measured response carries the record's noise, which adds to J on "
+                     "average and can put single points outside the envelopes: read both as an "
+                     "upper estimate of the LOES mismatch.")
     poor = fit.get("poorly_excited_rad_s") or []
-    lines.append("- Excitation: " + (
-        f"{len(poor)} of {data['points']} grid points have an input spectrum more than 26 dB "
-        f"below its peak ({poor[0]:g}-{poor[-1]:g} rad/s among them); they are left out of J."
-        if poor else "the input spectrum stays within 26 dB of its peak over the whole band."))
+    if "poorly_excited_rad_s" in fit:
+        lines.append("- Excitation: " + (
+            f"{len(poor)} of {data['points']} grid points have an input spectrum more than "
+            f"26 dB below its peak (between {poor[0]:g} and {poor[-1]:g} rad/s); they are left "
+            "out of J." if poor else
+            "the input spectrum stays within 26 dB of its peak over the whole band."))
     v = doc.get("verdict")
     if v:
         lines += ["", "## Flying qualities (MIL-STD-1797A)", "",
@@ -153,71 +203,100 @@ def _markdown(doc: dict) -> str:
                   f"n/alpha {v['inputs']['n_alpha_g_per_rad']:.4g} g/rad "
                   f"({doc.get('n_alpha_source', 'given')}). Criteria and their sources: "
                   "`bench/verdict.py`."]
-    lines += ["", "Plots: `identify_time.png` (input, output, LOES, residual), "
-              "`identify_bode.png` (measured response and LOES).", ""]
+    lines += ["", "Plots: `identify_time.png` (input, output"
+              + (", LOES, residual" if fit.get("time_fit_percent") is not None else "")
+              + "), `identify_bode.png` (measured response"
+              + (" and LOES" if not fit.get("skipped") else "") + ").", ""]
     return "\n".join(lines)
 
 
 def _plots(record, doc, curves, out_dir) -> list[Path]:
     plt = pyplot()
     t = record.time_s
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    y_loes = curves.get("y_loes")
+    fig, axes = plt.subplots(3 if y_loes is not None else 2, 1, figsize=(8, 7), sharex=True)
     axes[0].plot(t, record.inputs, lw=1)
     axes[0].set_ylabel(doc["data"]["columns"]["input"])
     axes[1].plot(t, record.outputs, lw=1, label="measured")
-    axes[1].plot(t, curves["y_loes"], lw=1.2, label="LOES")
+    if y_loes is not None:
+        axes[1].plot(t, y_loes, lw=1.2, label="LOES")
+        axes[2].plot(t, record.outputs - y_loes, lw=0.8, color="0.3")
+        axes[2].set_ylabel("residual")
     axes[1].set_ylabel(doc["data"]["columns"]["output"])
     axes[1].legend(fontsize=8)
-    axes[2].plot(t, record.outputs - curves["y_loes"], lw=0.8, color="0.3")
-    axes[2].set_ylabel("residual")
-    axes[2].set_xlabel("time (s)")
+    axes[-1].set_xlabel("time (s)")
     for ax in axes:
         ax.grid(alpha=0.3)
     fit = doc["fit"].get("time_fit_percent")
     fig.suptitle(f"{Path(doc['data']['file']).name}: {doc['method']}"
-                 + (f", fit {fit:.1f} %" if fit is not None else ""), fontsize=10)
+                 + (f", fit {fit:.1f} %" if fit is not None else ", no fit"), fontsize=10)
     paths = save_figure(fig, out_dir, "identify_time", tight=True)
 
+    from matplotlib.ticker import NullFormatter
+
     omega, h, excited, picks = (curves[k] for k in ("omega", "measured", "excited", "picks"))
-    theta = np.array([doc["estimate"][k] for k in loes.PARAMS])
-    g = loes.response(theta, omega)
     fig, (ax_g, ax_p) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for mask, style, label in ((excited, "o", "measured Y/U"),
-                               (~excited, "x", "poorly excited")):
-        ax_g.semilogx(omega[mask], 20 * np.log10(np.abs(h[mask])), style, ms=2.5, color="C0"
-                      if style == "o" else "0.6", label=label)
-        ax_p.semilogx(omega[mask], np.degrees(np.unwrap(np.angle(h)))[mask], style, ms=2.5,
-                      color="C0" if style == "o" else "0.6")
-    ax_g.semilogx(omega[picks], 20 * np.log10(np.abs(h[picks])), "s", ms=4, mfc="none",
-                  color="C2", label="points of J")
-    ax_g.semilogx(omega, 20 * np.log10(np.abs(g)), "-", color="C1", label="LOES")
-    ax_p.semilogx(omega, np.degrees(np.unwrap(np.angle(g))), "-", color="C1")
+    phase = np.degrees(np.unwrap(np.angle(h)))
+    for mask, style, colour, label in ((excited, "o", "C0", "measured Y/U"),
+                                       (~excited, "x", "0.6", "poorly excited")):
+        ax_g.semilogx(omega[mask], 20 * np.log10(np.abs(h[mask])), style, ms=2.5, color=colour,
+                      label=label)
+        ax_p.semilogx(omega[mask], phase[mask], style, ms=2.5, color=colour)
+    if not doc["fit"].get("skipped"):
+        theta = np.array([doc["estimate"][k] for k in loes.PARAMS])
+        g = loes.response(theta, omega)
+        ax_g.semilogx(omega[picks], 20 * np.log10(np.abs(h[picks])), "s", ms=4, mfc="none",
+                      color="C2", label="points of J")
+        ax_g.semilogx(omega, 20 * np.log10(np.abs(g)), "-", color="C1", label="LOES")
+        ax_p.semilogx(omega, np.degrees(np.unwrap(np.angle(g))), "-", color="C1")
     ax_g.set_ylabel("gain (dB)")
     ax_p.set_ylabel("phase (deg)")
     ax_p.set_xlabel("frequency (rad/s)")
     ax_g.legend(fontsize=8)
-    from matplotlib.ticker import NullFormatter
-
     for ax in (ax_g, ax_p):
         ax.grid(alpha=0.3, which="both")
         ax.xaxis.set_minor_formatter(NullFormatter())
     j = doc["fit"].get("mil_std_J_measured")
-    fig.suptitle(f"{Path(doc['data']['file']).name}: measured response and LOES"
-                 + (f", J = {j:.3g}" if j is not None else ""), fontsize=10)
+    fig.suptitle(f"{Path(doc['data']['file']).name}: measured response"
+                 + (f" and LOES, J = {j:.3g}" if j is not None else ""), fontsize=10)
     return paths + save_figure(fig, out_dir, "identify_bode", tight=True)
 
 
 def write_identify_report(record: Record, doc: dict, out_dir) -> tuple[dict, list[Path]]:
     """Add ``fit`` to the identify document ``doc`` and write ``identify.md``,
-    ``identify.json`` and the plots into ``out_dir``; returns the document and the paths."""
+    ``identify.json`` and the plots into ``out_dir``; returns the document and the paths.
+
+    Every file is made in a scratch folder beside ``out_dir`` and moved into place when all are
+    made, ``identify.md`` last: a failure leaves no half-written report (OSError is raised).
+    """
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    theta = np.array([doc["estimate"][k] for k in loes.PARAMS], dtype=float)
-    fit, curves = fit_quality(theta, record, tuple(doc["band_rad_s"]), doc["data"]["points"])
+    why_not = usable(doc)
+    if why_not is None:
+        theta = np.array([doc["estimate"][k] for k in loes.PARAMS], dtype=float)
+        fit, curves = fit_quality(theta, record, tuple(doc["band_rad_s"]),
+                                  doc["data"]["points"], doc.get("end_term_values"))
+        if not np.all(np.isfinite(curves["y_loes"])):
+            fit = {k: v for k, v in fit.items() if k not in ("time_fit_percent",
+                                                               "residual_rms")}
+            curves["y_loes"] = None
+    else:
+        omega = uniform_grid(tuple(doc["band_rad_s"]), doc["data"]["points"])
+        u_tr, y_tr = record_transforms(record, omega)
+        excited = np.abs(u_tr) >= POOR_EXCITATION_RATIO * np.abs(u_tr).max()
+        fit = {"skipped": why_not}
+        curves = {"omega": omega, "measured": y_tr / u_tr, "excited": excited,
+                  "picks": np.array([], dtype=int), "y_loes": None}
     doc = {**doc, "fit": fit}
-    paths = _plots(record, doc, curves, out_dir)
-    md = out_dir / "identify.md"
-    md.write_text(_markdown(doc))
-    js = out_dir / "identify.json"
-    js.write_text(json.dumps(doc, indent=2, default=float) + "\n")
-    return doc, [md, js, *paths]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scratch = Path(tempfile.mkdtemp(prefix=".identify-", dir=out_dir))
+    try:
+        made = _plots(record, doc, curves, scratch)
+        write_text_atomic(scratch / "identify.json", dumps(doc))
+        write_text_atomic(scratch / "identify.md", _markdown(doc))
+        paths = []
+        for name in [p.name for p in made] + ["identify.json", "identify.md"]:
+            os.replace(scratch / name, out_dir / name)
+            paths.append(out_dir / name)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return doc, [paths[-1], paths[-2], *paths[:-2]]

@@ -83,11 +83,24 @@ def check_document(doc, path, what: str) -> None:
         if not isinstance(c.get("params"), dict):
             bad(f"cases[{i}].params", "must be an object of case parameters")
         for field in ("runs", "converged"):
-            if isinstance(c.get(field), bool) or not isinstance(c.get(field), int):
-                bad(f"cases[{i}].{field}", "must be an integer")
+            if isinstance(c.get(field), bool) or not isinstance(c.get(field), int) \
+                    or c[field] < 0:
+                bad(f"cases[{i}].{field}", "must be an integer >= 0")
+        if c["converged"] > c["runs"]:
+            bad(f"cases[{i}].converged", f"must be at most runs ({c['runs']})")
         stats = c.get("stats")
         if not isinstance(stats, dict) or not all(isinstance(stats.get(k), dict) for k in KEYS):
             bad(f"cases[{i}].stats", f"must hold an object for each of {', '.join(KEYS)}")
+        for key in KEYS:
+            for field in _STAT_FIELDS:
+                value = stats[key].get(field)
+                if value is not None and (isinstance(value, bool)
+                                          or not isinstance(value, int | float)):
+                    bad(f"cases[{i}].stats.{key}.{field}", "must be a number or null")
+
+
+# the statistics the gate reads (and a baseline holds) per parameter
+_STAT_FIELDS = ("mean", "std", "bias", "rmse", "error_bar_ratio", "n", "kurtosis")
 
 
 def baseline_document(result: dict) -> dict:
@@ -95,9 +108,7 @@ def baseline_document(result: dict) -> dict:
     cases = []
     for c in result["cases"]:
         cases.append({"params": c["params"], "runs": c["runs"], "converged": c["converged"],
-                      "stats": {k: {f: c["stats"][k].get(f) for f in
-                                    ("mean", "std", "bias", "rmse", "error_bar_ratio", "n",
-                                     "kurtosis")}
+                      "stats": {k: {f: c["stats"][k].get(f) for f in _STAT_FIELDS}
                                 for k in KEYS}})
     return {"schema_version": result["schema_version"], "scenario": result["scenario"],
             "scenario_digest": result["scenario_digest"], "seeds": result.get("seeds"),

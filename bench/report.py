@@ -159,8 +159,9 @@ def _errorbar_md(doc) -> list[str]:
            "b = bias / (std / sqrt(n)); e = efficiency, Cramer-Rao lower bound of the record "
            "(time-domain output error, true noise variance, at the complex-LS LOES) / Monte "
            "Carlo std; e_band = the same with the bound of the record's DFT bins inside the "
-           "identifier's band (what an identifier that sees only the band can reach; "
-           "`bench/crlb.py`).", "",
+           "identifier's band (the information a band-limited fit has to work with; a zoom "
+           "transform on a finer grid also sees a little leakage from outside the band, so "
+           "e_band may slightly exceed 1; `bench/crlb.py`).", "",
            "| case | " + " | ".join(f"{v} r / b / e / e_band" for v in short.values()) + " |",
            "|---" * (len(short) + 1) + "|"]
     inside = total = 0
@@ -215,7 +216,8 @@ def _claims(idx, excitations, levels, paper_reference=True):
                 if std and st.get("n", 0) > 1:
                     # the sample std's own scatter: +- 1.96 standard errors (kurtosis-aware)
                     half = 1.96 * std * std_rel_se(st.get("kurtosis"), st["n"])
-                    part += f"; 95 % interval {(std - half) * k:.4g}-{(std + half) * k:.4g}"
+                    part += (f"; 95 % interval {max(std - half, 0.0) * k:.4g} to "
+                             f"{(std + half) * k:.4g}")
                 if st.get("crlb_band_std"):
                     part += f"; in-band Cramer-Rao bound {st['crlb_band_std'] * k:.4g}"
                 parts.append(part + ")")
@@ -223,10 +225,10 @@ def _claims(idx, excitations, levels, paper_reference=True):
             lines.append(f"- **{exc}, {hi:.0%} noise, {_PROPOSED}: accuracy target {verdict}**: "
                          + "; ".join(parts) + ". The interval is the Monte Carlo std's own "
                          f"uncertainty from {c30['stats']['tau_s'].get('n')} runs. The bound is "
-                         "the least scatter an unbiased identifier that sees only the band's DFT "
-                         "bins can have on data from the LOES itself; the high-order plant's "
-                         "mismatch and the finite number of runs can put a measured std on either "
-                         "side of it.")
+                         "the least scatter an unbiased estimator that uses the band's DFT bins "
+                         "can have on data from the LOES itself (`bench/crlb.py`); leakage into "
+                         "a finer zoom grid, the high-order plant's mismatch and the finite "
+                         "number of runs can put a measured std on either side of it.")
             table.append({"input": exc, "claim": "czt-eem-oem std within targets at 30%",
                           "holds": ok_all})
         worse = []

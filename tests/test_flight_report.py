@@ -78,3 +78,65 @@ def test_identify_category_needs_n_alpha(tmp_path, capsys):
                  "--output", "q_true", "--category", "A"])
     _, err = capsys.readouterr()
     assert code == 2 and "--n-alpha" in err and err.count("\n") == 1
+
+
+def test_a_record_not_at_rest_is_fitted_with_the_identifiers_end_terms():
+    from bench.identify.base import Settings
+    from bench.identify.czt_eem_oem import identify
+
+    t = np.arange(50 * 32) / 32.0
+    u = make_input("sweep", t, freq_start_rad_s=0.2, freq_end_rad_s=12.0, sweep_s=45.0,
+                   start_s=1.0)
+    y = _plant().simulate(t, u).outputs
+    cut = 10 * 32  # the record starts 10 s into the manoeuvre: not at rest
+    rec = Record(t[cut:] - t[cut], u[cut:], y[cut:], "zoh")
+    est = identify(rec, Settings(end_terms="on"))
+    ends = est.extra["end_term_values"]
+    fit, _ = fit_quality(est.theta, rec, (0.1, 10.0), 200, ends)
+    # not 100 %: the input of the 0.2 s before the record still arrives after its start, which
+    # no initial state can stand for (the identifier's own end terms share the limit); the
+    # estimate itself is within 0.3 % (b0) of the plant
+    np.testing.assert_allclose(est.theta, THETA, rtol=3e-3)
+    assert fit["time_fit_percent"] > 99 and fit["mil_std_J_measured"] < 1
+    # without the initial state's free response and the end terms the same LOES looks wrong
+    bare, _ = fit_quality(est.theta, rec, (0.1, 10.0), 200)
+    assert bare["time_fit_percent"] < 95 and bare["mil_std_J_measured"] > 10
+
+
+def _sidpac(*extra):
+    return ["identify", str(sidpac_csv()), "--time", "time_s", "--input", "stick",
+            "--output", "q_measured", *extra]
+
+
+def test_a_loes_that_did_not_converge_gets_no_fit(tmp_path, capsys):
+    out = tmp_path / "r"
+    code = main(_sidpac("--band", "1", "1.05", "--report", str(out)))
+    _, err = capsys.readouterr()
+    assert code == 0 and "no fit in the report" in err
+    doc = json.loads((out / "identify.json").read_text())
+    assert not doc["converged"] and "did not converge" in doc["fit"]["skipped"]
+    md = (out / "identify.md").read_text()
+    assert "No fit shown: the fit did not converge" in md and "nan" not in md.lower()
+    assert sorted(p.name for p in out.iterdir()) == [
+        "identify.json", "identify.md", "identify_bode.png", "identify_bode.svg",
+        "identify_time.png", "identify_time.svg"]  # and no scratch folder left
+
+
+def test_fft_ls_report_says_what_it_fitted(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(_sidpac("--band", "0.126", "6.28", "--method", "fft-ls", "--report",
+                        str(out))) == 0
+    capsys.readouterr()
+    assert "on the record's FFT bins" in (out / "identify.md").read_text()
+
+
+def test_bad_report_folder_is_one_line_before_any_work(tmp_path, capsys):
+    (tmp_path / "afile").write_text("")
+    for target, rule in ((tmp_path / "afile", "exists and is not a folder"),
+                         (tmp_path / "afile" / "sub", "is not a folder")):
+        code = main(_sidpac("--report", str(target)))
+        _, err = capsys.readouterr()
+        assert code == 2 and rule in err and err.count("\n") == 1
+    code = main(_sidpac("--n-alpha", "10"))
+    _, err = capsys.readouterr()
+    assert code == 2 and "give --category too" in err

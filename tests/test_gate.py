@@ -90,6 +90,11 @@ def test_gate_not_comparable_and_missing_baseline(capsys, tmp_path):
     ('{"cases": [{"params": {}}]}', "cases[0].runs: must be an integer"),
     ('{"cases": [{"params": {}, "runs": 3, "converged": 3}]}', "cases[0].stats: must hold"),
     ("{nope", "not a JSON baseline"),
+    ('{"cases": [{"params": {}, "runs": 3, "converged": -1}]}', "converged: must be an integer"),
+    ('{"cases": [{"params": {}, "runs": 3, "converged": 4}]}', "must be at most runs"),
+    ('{"cases": [{"params": {}, "runs": 3, "converged": 3, "stats": {"zeta": {"std": "x"}, '
+     '"omega_rad_s": {}, "tau_s": {}, "inv_t_theta2_rad_s": {}}}]}',
+     "cases[0].stats.zeta.std: must be a number or null"),
 ])
 def test_malformed_baseline_is_one_line_exit_2(capsys, tmp_path, content, field):
     out = _run(capsys, "f14_sweep.toml", tmp_path / "sweep", seeds=2)

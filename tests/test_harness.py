@@ -153,10 +153,11 @@ def test_crlb_and_efficiency_in_the_statistics(table2_small):
     st = by[("3211", 0.3, "czt-eem-oem")]["stats"]
     for key in ("zeta", "omega_rad_s", "tau_s"):
         assert st[key]["crlb_std"] > 0 and 0.3 < st[key]["efficiency"] < 1.6
-        # the band's DFT bins carry less information than the whole record
-        assert st[key]["crlb_band_std"] >= st[key]["crlb_std"]
-        assert st[key]["band_efficiency"] == pytest.approx(
-            st[key]["crlb_band_std"] / st[key]["std"])
+        # the band's DFT bins carry less information than the whole record (a subset of the
+        # bins: a wrong bin weight would break it), and the fit is close to efficient in its
+        # band (12 seeds: ~20 % Monte Carlo error in a std)
+        assert st[key]["crlb_band_std"] > st[key]["crlb_std"]
+        assert 0.7 < st[key]["band_efficiency"] < 1.4
     assert by[("3211", 0.0, "czt-eem-oem")]["stats"]["zeta"]["crlb_std"] is None
 
 

@@ -308,3 +308,16 @@ def test_a_trim_the_aircraft_does_not_hold_gives_no_truth(tmp_path, monkeypatch)
         departing.frequency_response(np.logspace(-1, 1, 8))
     assert "\n" not in str(error.value)
     assert not list(tmp_path.glob("jsbsim-fr-*"))  # nothing cached from the failed experiment
+
+
+def test_small_signal_check_names_the_cause(plant):
+    # the check runs on measured and on cached responses alike; its message tells a departing
+    # trim from an amplitude-dependent (nonlinear) response
+    base = {"chirp_s": 251.0, "tail_s": 60.0, "trim_run_excursion": 1e-5,
+            "perturbation_peak": 1e-4}
+    plant._check_small_signal({**base, "linearity_deviation": 3e-4})  # passes
+    with pytest.raises(PlantError, match="depends on the amplitude"):
+        plant._check_small_signal({**base, "linearity_deviation": 0.2})
+    with pytest.raises(PlantError, match="does not hold this trim"):
+        plant._check_small_signal({**base, "linearity_deviation": 3.0,
+                                   "trim_run_excursion": 11.0})

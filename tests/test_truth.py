@@ -98,12 +98,18 @@ def test_in_band_crlb_is_parseval_exact_and_what_a_band_limited_fit_reaches():
     for key in ("b1", "b0", "a1", "a0", "tau_s"):
         # all DFT bins together carry the whole record's information (Parseval) ...
         assert nyquist[key] == pytest.approx(whole[key], rel=1e-9), key
+    odd_whole, odd_nyquist = crlb_bands(theta, t[:-1], u[:-1], sigma, [None, (0.0, 101.0)])
+    assert odd_nyquist["tau_s"] == pytest.approx(odd_whole["tau_s"], rel=1e-9)  # odd n too
+    # a band with fewer real numbers than parameters has no bound, not a false one
+    assert crlb_bands(theta, t, u, sigma, [(0.1, 0.25), (0.1, 0.15)]) == [{}, {}]
     # ... and a band that leaves out where the delay shows (the phase at high frequency) loses
     assert narrow["tau_s"] > 1.3 * whole["tau_s"]
     rng = np.random.default_rng(1)
     settings = Settings(band_rad_s=band)
     taus = [identify(Record(t, *add_noise(rng, u, y, 0.1), "zoh"), settings).theta[4]
             for _ in range(200)]
-    # the band-limited fit reaches the in-band bound (200 runs: ~5 % Monte Carlo error in a std),
-    # not the whole-record one
+    # the band-limited fit comes close to the in-band bins' bound (200 runs: ~5 % Monte Carlo
+    # error in a std; its finer zoom grid also sees some leakage from outside the band, worth up
+    # to a few per cent), and is far from the whole-record one (ratio 0.65 here)
     assert 0.88 < narrow["tau_s"] / np.std(taus, ddof=1) < 1.12
+    assert whole["tau_s"] / np.std(taus, ddof=1) < 0.8

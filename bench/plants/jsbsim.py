@@ -921,6 +921,7 @@ class JsbsimPlant:
                 response = data["response"]
                 self.response_info = json.loads(str(data["info"]))
             self.response_info["cached"] = True
+            self._check_small_signal(self.response_info)  # caches from before the check too
             return response
         start = time.perf_counter()
         response, half, info = self._measure(omega)
@@ -929,21 +930,35 @@ class JsbsimPlant:
                     linearity_deviation_per_omega=per_omega.tolist(),
                     elapsed_s=time.perf_counter() - start, cached=False)
         self.response_info = info
-        if not info["linearity_deviation"] <= LINEARITY_LIMIT:
-            raise PlantError(
-                f"plant: the frequency response of {self._cfg.aircraft!r} at "
-                f"{self._cfg.condition_text()} is not a small-signal response: it changes by "
-                f"{info['linearity_deviation']:.0%} between chirp amplitudes "
-                f"{self._cfg.fr_amplitude:g} and {0.5 * self._cfg.fr_amplitude:g} (limit "
-                f"{LINEARITY_LIMIT:.0%}); the unexcited trim run's output strays up to "
-                f"{info['trim_run_excursion']:.3g} in the {info['chirp_s'] + info['tail_s']:.0f} s "
-                "experiment (the aircraft does not hold this trim); no truth can be measured "
-                "here, choose another flight condition")
+        self._check_small_signal(info)
         path.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".npz", delete=False) as out:
             np.savez(out, omega=omega, response=response, info=json.dumps(info))
         os.replace(out.name, path)
         return response
+
+    def _check_small_signal(self, info: dict) -> None:
+        """A response that changes with the chirp amplitude by more than LINEARITY_LIMIT is not
+        a small-signal response: no truth from it."""
+        deviation = info.get("linearity_deviation")
+        if deviation is not None and deviation <= LINEARITY_LIMIT:
+            return
+        excursion, peak = info.get("trim_run_excursion"), info.get("perturbation_peak")
+        if excursion is not None and peak is not None and excursion > 10.0 * peak:
+            cause = (f"the unexcited trim run's output strays up to {excursion:.3g}, far more "
+                     f"than the chirp's response in its first minute ({peak:.3g}), in the "
+                     f"{info['chirp_s'] + info['tail_s']:.0f} s experiment: the aircraft does "
+                     "not hold this trim; choose another flight condition")
+        else:
+            cause = ("the response depends on the amplitude (a nonlinearity: a table "
+                     "breakpoint, a limit); lower plant.fr_amplitude or choose another "
+                     "flight condition")
+        raise PlantError(
+            f"plant: the frequency response of {self._cfg.aircraft!r} at "
+            f"{self._cfg.condition_text()} is not a small-signal response: it changes by "
+            f"{deviation if deviation is not None else math.nan:.0%} between chirp amplitudes "
+            f"{self._cfg.fr_amplitude:g} and {0.5 * self._cfg.fr_amplitude:g} (limit "
+            f"{LINEARITY_LIMIT:.0%}); {cause}")
 
     def _measure(self, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
         cfg = self._cfg
@@ -981,6 +996,8 @@ class JsbsimPlant:
             responses.append(y_transform / (amplitude * hold))  # the stepper applied the sign
         info = {"amplitude": cfg.fr_amplitude, "chirp_s": float(chirp_s),
                 "trim_run_excursion": float(np.abs(outs[0] - outs[0][0]).max()),
+                # the chirp's response over its first minute, before any departure grows
+                "perturbation_peak": float(np.abs(outs[1] - outs[0])[:round(60.0 / dt)].max()),
                 "tail_s": tail * dt, "chirp_band_rad_s": [float(w_lo), float(w_hi)],
                 "dt_s": dt, "method": _FR_METHOD}
         return responses[0], responses[1], info
