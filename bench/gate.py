@@ -41,30 +41,24 @@ class GateError(BenchError, ValueError):
 def load_result(path) -> dict:
     """A ``run --json`` document from a file or a study folder (its results.json)."""
     path = Path(path)
-    if path.is_dir():
-        path = path / "results.json"
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise GateError(f"{path}: no such result file") from None
-    except json.JSONDecodeError as exc:
-        raise GateError(f"{path}: not a JSON result document ({exc})") from None
-    except OSError as exc:
-        raise GateError(f"{path}: cannot read the result ({exc.strerror})") from None
-    check_document(doc, path, "result")
-    return doc
+    return _load_document(path / "results.json" if path.is_dir() else path, "result")
 
 
 def load_baseline(path) -> dict:
     """A baseline file (``check --update`` writes them), its shape checked."""
-    path = Path(path)
+    return _load_document(Path(path), "baseline")
+
+
+def _load_document(path: Path, what: str) -> dict:
     try:
         doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise GateError(f"{path}: no such {what} file") from None
     except json.JSONDecodeError as exc:
-        raise GateError(f"{path}: not a JSON baseline ({exc})") from None
+        raise GateError(f"{path}: not a JSON {what} document ({exc})") from None
     except OSError as exc:
-        raise GateError(f"{path}: cannot read the baseline ({exc.strerror})") from None
-    check_document(doc, path, "baseline")
+        raise GateError(f"{path}: cannot read the {what} ({exc.strerror})") from None
+    check_document(doc, path, what)
     return doc
 
 

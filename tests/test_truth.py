@@ -62,16 +62,23 @@ def test_complex_ls_truth_is_noise_free_oem_limit():
     assert est.theta[4] == pytest.approx(cls.theta[4], abs=1e-3)
 
 
+_CRLB_THETA = np.array([0.4, 0.1, 0.9, 2.0, 0.2])
+
+
+def _crlb_record(pulse_s):
+    """A 30 s, 32 samples/s 3211 record of the LOES ``_CRLB_THETA`` and 10 % noise's sigma."""
+    plant = tf.build({"kind": "tf", "num": [0.4, 0.1], "den": [1, 0.9, 2.0], "delay_s": 0.2})
+    t = np.arange(960) / 32.0
+    u = make_input("3211", t, pulse_s=pulse_s)
+    y = plant.simulate(t, u).outputs
+    return _CRLB_THETA, t, u, y, 0.1 * np.sqrt(np.mean(y**2))
+
+
 def test_crlb_matches_monte_carlo_of_an_efficient_fit():
     from bench.crlb import crlb
     from bench.noise import add_noise
 
-    theta = np.array([0.4, 0.1, 0.9, 2.0, 0.2])
-    plant = tf.build({"kind": "tf", "num": [0.4, 0.1], "den": [1, 0.9, 2.0], "delay_s": 0.2})
-    t = np.arange(960) / 32.0
-    u = make_input("3211", t, pulse_s=1.1)
-    y = plant.simulate(t, u).outputs
-    sigma = 0.1 * np.sqrt(np.mean(y**2))
+    theta, t, u, y, sigma = _crlb_record(1.1)
     bound = crlb(theta, t, u, sigma)
     rng = np.random.default_rng(0)
     ests = [identify(Record(t, *add_noise(rng, u, y, 0.1), "zoh")).params for _ in range(200)]
@@ -87,12 +94,7 @@ def test_in_band_crlb_is_parseval_exact_and_what_a_band_limited_fit_reaches():
     from bench.identify.base import Settings
     from bench.noise import add_noise
 
-    theta = np.array([0.4, 0.1, 0.9, 2.0, 0.2])
-    plant = tf.build({"kind": "tf", "num": [0.4, 0.1], "den": [1, 0.9, 2.0], "delay_s": 0.2})
-    t = np.arange(960) / 32.0
-    u = make_input("3211", t, pulse_s=0.5)
-    y = plant.simulate(t, u).outputs
-    sigma = 0.1 * np.sqrt(np.mean(y**2))
+    theta, t, u, y, sigma = _crlb_record(0.5)
     band = (0.1, 4.0)
     whole, nyquist, narrow = crlb_bands(theta, t, u, sigma, [None, (0.0, 16 * 2 * np.pi), band])
     for key in ("b1", "b0", "a1", "a0", "tau_s"):
