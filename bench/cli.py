@@ -106,12 +106,17 @@ def cmd_identify(args) -> int:
     import numpy as np
 
     from bench import identify
-    from bench.errors import IdentificationError
+    from bench.errors import DataError, IdentificationError
     from bench.identify.base import MAX_POINTS, MAX_TAU_S, MIN_POINTS, Settings
     from bench.record import read_csv_record, remove_offsets
 
+    if (args.nz is None) != (args.alpha is None):
+        raise _UsageError("--nz and --alpha: give both columns (n/alpha is the slope of one on "
+                          "the other) or neither")
+    channels = {"nz": args.nz, "alpha": args.alpha} if args.nz is not None else None
     record = remove_offsets(
-        read_csv_record(args.data, args.time, args.input, args.output, hold=args.hold),
+        read_csv_record(args.data, args.time, args.input, args.output, hold=args.hold,
+                        channels=channels),
         args.remove_offset)
     band = tuple(args.band) if args.band else (0.1, 10.0)
     if not 0 < band[0] < band[1]:
@@ -145,12 +150,25 @@ def cmd_identify(args) -> int:
         if None in (est_values.get(k) for k in _ESTIMATE_KEYS):
             raise IdentificationError(f"{args.data}: no finite estimate to judge "
                                       f"({doc['reason']})")
+        n_alpha, source = args.n_alpha, "--n-alpha"
+        if n_alpha is None and channels:
+            from bench.harness import measured_n_alpha
+
+            alpha = record.channels["alpha"] * (math.pi / 180 if args.alpha_unit == "deg"
+                                                else 1.0)
+            n_alpha = measured_n_alpha({"nz": record.channels["nz"], "alpha": alpha})
+            if n_alpha is None:
+                raise DataError(f"{args.data}: columns {args.nz!r} on {args.alpha!r}: no "
+                                "positive slope, so no n/alpha from the record")
+            source = (f"measured: least-squares slope of {args.nz!r} on {args.alpha!r} "
+                      f"({args.alpha_unit})")
+        elif n_alpha is None and args.airspeed is not None:
+            source = "V / (g T_theta2) from --airspeed and the LOES"
         v = _level_verdict(est_values["zeta"], est_values["omega_rad_s"], est_values["tau_s"],
-                           est_values["inv_t_theta2_rad_s"], args.n_alpha, args.airspeed,
+                           est_values["inv_t_theta2_rad_s"], n_alpha, args.airspeed,
                            args.category, f"{args.data}: the identified LOES's")
         doc["verdict"] = v.to_dict()
-        doc["n_alpha_source"] = ("--n-alpha" if args.n_alpha is not None else
-                                 "V / (g T_theta2) from --airspeed and the LOES")
+        doc["n_alpha_source"] = source
     if args.report:
         from bench.flight_report import write_identify_report
 
@@ -477,6 +495,10 @@ def _parser() -> argparse.ArgumentParser:
     i.add_argument("--n-alpha", type=float, help="g/rad, for CAP (with --category)")
     i.add_argument("--airspeed", type=float,
                    help="m/s: n/alpha = V / (g T_theta2) from the LOES (with --category)")
+    i.add_argument("--nz", metavar="COL", help="normal load factor column (g): with --alpha, "
+                   "n/alpha for CAP is measured from the record (with --category)")
+    i.add_argument("--alpha", metavar="COL", help="angle-of-attack column, see --alpha-unit")
+    i.add_argument("--alpha-unit", choices=("rad", "deg"), default="rad")
     i.set_defaults(func=cmd_identify)
 
     t = sub.add_parser("truth", help="the LOES truth of a scenario's plant(s)")

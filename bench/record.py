@@ -90,8 +90,12 @@ def _column(cols, path, name, role) -> np.ndarray:
     return x
 
 
-def read_csv_record(path, time: str, input: str, output: str, hold: str = "none") -> Record:
+def read_csv_record(path, time: str, input: str, output: str, hold: str = "none",
+                    channels: dict[str, str] | None = None) -> Record:
     """Load a flight-test record from a CSV file with a header row.
+
+    ``channels`` maps extra channel names to columns (``{"nz": "nz_g", "alpha": "aoa"}``); they
+    land in ``Record.channels`` under their names, checked like the others.
 
     Raises :class:`DataError` (one line naming the file and the column) for a missing column,
     a value that is not a finite number, a non-uniform or non-increasing time column, fewer than
@@ -123,7 +127,9 @@ def read_csv_record(path, time: str, input: str, output: str, hold: str = "none"
         if not 1e-100 < scale < 1e100:
             raise DataError(f"{path}: column {name!r}: peak magnitude {scale:.3g} is outside "
                             "1e-100..1e100; rescale the units")
-    return Record(time_s=t - t[0], inputs=u, outputs=y, hold=hold, source=str(path))
+    extra = {name: _column(cols, path, column, name) for name, column in (channels or {}).items()}
+    return Record(time_s=t - t[0], inputs=u, outputs=y, hold=hold, source=str(path),
+                  channels=extra)
 
 
 def remove_offsets(record: Record, mode: str = "none", initial_s: float = 0.5) -> Record:

@@ -321,3 +321,33 @@ def test_small_signal_check_names_the_cause(plant):
     with pytest.raises(PlantError, match="does not hold this trim"):
         plant._check_small_signal({**base, "linearity_deviation": 3.0,
                                    "trim_run_excursion": 11.0})
+
+
+def test_identify_measures_n_alpha_from_the_records_nz_and_alpha(plant, tmp_path, capsys):
+    # a real F-16 record written as flight-test CSV (alpha in degrees, as often recorded):
+    # identify's CAP uses the slope of nz on alpha, the same as the harness's measured n/alpha
+    import json
+
+    from bench.cli import main
+    from bench.harness import measured_n_alpha
+
+    time_s = grid(30.0)
+    sim = plant.simulate(time_s, 0.01 * unit_3211(time_s, pulse_s=0.45))
+    csv = tmp_path / "f16.csv"
+    rows = zip(time_s, sim.inputs, sim.outputs, sim.channels["nz_g"],
+               np.degrees(sim.channels["alpha_rad"]), strict=True)
+    csv.write_text("t,stick,q,nz,aoa_deg\n" + "".join(",".join(f"{v:.17g}" for v in r) + "\n"
+                                                      for r in rows))
+    code = main(["identify", str(csv), "--time", "t", "--input", "stick", "--output", "q",
+                 "--hold", "zoh", "--category", "A", "--nz", "nz", "--alpha", "aoa_deg",
+                 "--alpha-unit", "deg", "--json", "-"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    doc = json.loads(out)
+    expected = measured_n_alpha(sim.channels)
+    assert 10 < expected < 17  # 13.2 g/rad at 20 000 ft / 300 KCAS (README)
+    assert doc["verdict"]["inputs"]["n_alpha_g_per_rad"] == pytest.approx(expected, rel=1e-9)
+    assert doc["n_alpha_source"].startswith("measured")
+    assert main(["identify", str(csv), "--time", "t", "--input", "stick", "--output", "q",
+                 "--nz", "nz"]) == 2
+    assert "--nz and --alpha: give both" in capsys.readouterr().err
