@@ -42,7 +42,7 @@ import numpy as np
 from bench.fq import mismatch
 from bench.identify import loes
 from bench.identify.base import record_transforms, uniform_grid
-from bench.identify.czt_eem_oem import _end_columns
+from bench.identify.czt_eem_oem import end_columns
 from bench.jsonio import dumps, write_text_atomic
 from bench.plants.tf import TfPlant
 from bench.plotting import pyplot, save_figure
@@ -109,7 +109,7 @@ def fit_quality(theta, record: Record, band_rad_s, points: int, end_values=None)
     u_tr, y_tr = record_transforms(record, omega)
     if end_values is not None:
         s = 1j * omega
-        y_tr = y_tr - (_end_columns(s, record.duration_s) @ np.asarray(end_values, float)) / (
+        y_tr = y_tr - (end_columns(s, record.duration_s) @ np.asarray(end_values, float)) / (
             s * s + theta[2] * s + theta[3])
     excited = np.abs(u_tr) >= POOR_EXCITATION_RATIO * np.abs(u_tr).max()
     picks = _log_picks(omega, J_POINTS)

@@ -33,7 +33,7 @@ from bench.identify import loes
 from bench.identify.base import Estimate, Settings, record_transforms, uniform_grid
 from bench.record import Record
 
-__all__ = ["identify", "eem", "oem", "noise_kernel", "needs_end_terms"]
+__all__ = ["identify", "eem", "oem", "noise_kernel", "needs_end_terms", "end_columns"]
 
 NAME = "czt-eem-oem"
 _TAU_STEP_S = 0.0025
@@ -53,7 +53,9 @@ def needs_end_terms(record: Record, fraction: float = 0.1) -> bool:
     return False
 
 
-def _end_columns(s, t_end_s):
+def end_columns(s, t_end_s):
+    """Columns of the end terms ``p1 s + p0 - e^{-s T} (q1 s + q0)`` (before dividing by the
+    LOES denominator), in the order ``[p1, p0, q1, q0]``."""
     late = np.exp(-s * t_end_s)
     return np.column_stack([s, np.ones_like(s), -late * s, -late])
 
@@ -75,7 +77,7 @@ def eem(u, y, omega_rad_s, tau_grid_s, t_end_s=None, prefilter=None):
     moving = np.column_stack([u * s / pre, u / pre])            # times exp(-s tau)
     fixed = np.column_stack([-y_target * s / pre, -y_target / pre])
     if t_end_s is not None:
-        fixed = np.concatenate([fixed, _end_columns(s, t_end_s) / pre[:, None]], axis=1)
+        fixed = np.concatenate([fixed, end_columns(s, t_end_s) / pre[:, None]], axis=1)
     delays_conj = np.exp(s[None, :] * tau_grid_s[:, None])      # conj(exp(-s tau)), (ntau, n)
     nm, nf = moving.shape[1], fixed.shape[1]
     p = nm + nf
@@ -139,7 +141,7 @@ def _model(theta, omega_rad_s, u, t_end_s):
     if t_end_s is not None:
         s = 1j * omega_rad_s
         den = s * s + theta[2] * s + theta[3]
-        ends = _end_columns(s, t_end_s) / den[:, None]
+        ends = end_columns(s, t_end_s) / den[:, None]
         trans = ends @ theta[5:9]
         yhat = yhat + trans
         jac[:, 2] -= trans * s / den
