@@ -4,7 +4,7 @@ Standard library only, so it runs on a fresh machine with nothing but Python 3.1
 compiler::
 
     python3.11 -m bench.tools.bootstrap table2   # reproduce Table 2 into reports/table2/
-    python3.11 -m bench.tools.bootstrap test     # ruff + the whole test suite
+    python3.11 -m bench.tools.bootstrap test     # ruff + every test tier, in parallel
 
 The environment (``.venv``) is rebuilt only when ``requirements.lock`` or ``pyproject.toml``
 changed since the last setup. The FMU of ``models/fmu/pitch_fbw`` is compiled into ``build/``.
@@ -27,7 +27,8 @@ JOBS = {
     "table2": [[str(BIN / "loes-bench"), "run", "scenarios/table2.toml", "--out",
                 "reports/table2", "--fresh", "--workers", "2"]],
     "test": [[str(BIN / "ruff"), "check", "."],
-             [str(BIN / "python"), "-m", "pytest", "-q", "-p", "no:cacheprovider"]],
+             [str(BIN / "python"), "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "",
+              "-n", "auto", "--durations=30"]],
 }
 
 
