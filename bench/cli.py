@@ -205,9 +205,9 @@ def _identify_one(args, settings, record, channels, report) -> dict:
                    "source": record.provenance}
     est_values = doc["estimate"]
     if args.category is None and (args.n_alpha is not None or args.airspeed is not None
-                                  or args.aircraft_class is not None):
-        raise _UsageError("--n-alpha, --airspeed and --class are for the verdict: give "
-                          "--category too")
+                                  or args.aircraft_class is not None or args.boundaries):
+        raise _UsageError("--n-alpha, --airspeed, --class and --boundaries are for the "
+                          "verdict: give --category too")
     if args.category is not None:
         if None in (est_values.get(k) for k in STAT_KEYS):
             raise IdentificationError(f"{args.data}: no finite estimate to judge "
@@ -230,10 +230,16 @@ def _identify_one(args, settings, record, channels, report) -> dict:
             from bench.score.n_alpha import AIRSPEED_CAVEAT
 
             source = f"airspeed: {AIRSPEED_CAVEAT}, V from --airspeed"
+        from bench.score import compose
+
+        pitch = compose.loes_pitch_criteria(est_values["zeta"], est_values["omega_rad_s"],
+                                            est_values["tau_s"],
+                                            est_values["inv_t_theta2_rad_s"], args.category)
         v = _level_verdict(est_values["zeta"], est_values["omega_rad_s"], est_values["tau_s"],
                            est_values["inv_t_theta2_rad_s"], n_alpha, args.airspeed,
                            args.category, f"{args.data}: the identified LOES's",
-                           aircraft_class=args.aircraft_class)
+                           aircraft_class=args.aircraft_class, extra_criteria=_boundaries(args),
+                           extra_inputs=compose.bandwidth_inputs(pitch))
         doc["verdict"] = v.to_dict()
         doc["n_alpha_source"] = source
         _add_level_uncertainty(doc, est.theta, est.cov, v, args.airspeed)
@@ -375,12 +381,17 @@ def _print_estimate(doc):
               f"{doc['cost']:.6g}; form {doc['form']}, outputs {', '.join(doc['outputs'])}")
     v = doc.get("verdict")
     if v:
-        print(f"MIL-STD-1797A category {v['category']}: Level {v['level']} overall ("
+        from bench.score.compose import verdict_lines
+
+        print(f"MIL-STD-1797A 4.2.1.2 (MIL-F-8785C numbers) category {v['category']}: Level "
+              f"{v['level']} overall ("
               + ", ".join(f"{k} Level {lv}" for k, lv in v["criteria"].items()) + ")")
+        for line in verdict_lines(v):
+            print(line)
         if v.get("cap") is not None:
             print(f"  CAP {v['cap']:.4g} 1/(g s^2) with n/alpha "
                   f"{v['inputs']['n_alpha_g_per_rad']:.4g} g/rad ({doc.get('n_alpha_source')}); "
-                  f"{_cap_limits_text(v['category'])}")
+                  f"{_cap_limits_text(v['category'], v.get('class'))}")
     _print_pitch_criteria(doc.get("pitch_criteria"), record=True)
     for w in doc.get("warnings", []):
         print(f"warning: {w}")
@@ -401,15 +412,10 @@ def _print_pitch_criteria(criteria, record=False) -> None:
     print(f"  Gibson dropback, LOES: {dropback_text(criteria.get('loes_dropback'))}")
 
 
-def _cap_limits_text(category) -> str:
-    """The CAP limits of each level of ``category`` (MIL-F-8785C Figures 1-3 as used by
-    MIL-STD-1797A 4.2.1.2, held by ``bench.score.verdict``)."""
-    from bench.score.verdict import _CAP_LIMITS
+def _cap_limits_text(category, aircraft_class=None) -> str:
+    from bench.score.compose import cap_limits_text
 
-    return "limits " + "; ".join(
-        f"Level {lv} {box.cap_min:g}..{box.cap_max:g}"
-        + (f" with omega >= {box.omega_min_rad_s:g} rad/s" if box.omega_min_rad_s else "")
-        for lv, box in _CAP_LIMITS[category].items())
+    return cap_limits_text(category, aircraft_class)
 
 
 def cmd_truth(args) -> int:
@@ -566,27 +572,21 @@ _VERDICT_OPTIONS = {"zeta": "--zeta", "omega_rad_s": "--omega", "tau_s": "--tau"
                     "n_alpha_g_per_rad": "--n-alpha (or --airspeed)",
                     "category": "--category", "inv_t_theta2_rad_s": "inv_t_theta2_rad_s",
                     "airspeed_m_s": "--airspeed", "class": "--class", "altitude_m": "--altitude",
-                    "level3_damping_min_above_20000ft": "--level3-damping-min-above-20000ft"}
+                    "level3_damping_min_above_20000ft": "--level3-damping-min-above-20000ft",
+                    "flight_phase": "--flight-phase"}
 
 
 def _level_verdict(zeta, omega, tau, inv_t, n_alpha, airspeed, category, estimate_from=None,
                    **options):
-    """MIL-STD-1797A verdict; n/alpha from ``--n-alpha``, else ``--airspeed`` with 1/T_theta2
-    (:func:`bench.score.n_alpha.n_alpha`). ``options``: ``aircraft_class``, ``altitude_m``,
-    ``level3_damping_min_above_20000ft`` of :func:`bench.score.verdict.verdict`.
-    A bad value is a usage error naming the option, or for a value of the estimate
-    ``estimate_from`` (``"FILE:"`` of ``--estimate``, or the identified LOES) and the field."""
-    from bench.score import verdict
-    from bench.score.n_alpha import n_alpha as n_alpha_of
+    """:func:`bench.score.compose.pitch_verdict`; a bad value is a usage error naming the
+    option, or for a value of the estimate ``estimate_from`` (``"FILE:"`` of ``--estimate``, or
+    the identified LOES) and the field."""
+    from bench.score import compose, verdict
     from bench.score.stats import STAT_KEYS
 
     try:
-        if n_alpha is None and airspeed is not None and inv_t is not None and inv_t > 0:
-            n_alpha = n_alpha_of({"airspeed_m_s": airspeed}, inv_t_theta2_rad_s=inv_t).value
-        if n_alpha is None and not (inv_t is not None and inv_t <= 0):
-            raise verdict.VerdictInputError("n_alpha_g_per_rad must be given (finite and > 0)")
-        return verdict.verdict(zeta, omega, tau, n_alpha, category, inv_t_theta2_rad_s=inv_t,
-                               **options)
+        return compose.pitch_verdict(zeta, omega, tau, inv_t, n_alpha, airspeed, category,
+                                     **options)
     except verdict.VerdictInputError as exc:
         # the library names its parameters; say which option (or --estimate field) it was
         text = str(exc)
@@ -599,29 +599,30 @@ def _level_verdict(zeta, omega, tau, inv_t, n_alpha, airspeed, category, estimat
         raise _UsageError(text) from None
 
 
+def _boundaries(args) -> tuple:
+    """The user's ``--boundaries FILE`` criterion (bench.score.user_boundaries), or none."""
+    if not getattr(args, "boundaries", None):
+        return ()
+    from bench.score import user_boundaries
+
+    return (user_boundaries.load(args.boundaries),)
+
+
 # MIL-STD-1797A 4.2.1.2's Level 3 delay limit is 0.25 s; a delay beyond 2 s (the identifiers'
 # scan limit, bench.identify.base.MAX_TAU_S) is a value in the wrong unit, not a slow aircraft
 MAX_PLAUSIBLE_TAU_S = 2.0
 
 
 def _add_level_uncertainty(doc, theta, cov, v, airspeed) -> None:
-    """Level probabilities of the verdict ``v`` around ``theta`` with ``cov``
-    (:mod:`bench.score.level_uncertainty`): into ``doc["verdict"]``, and its lines on stderr."""
-    import numpy as np
+    """Level probabilities of the verdict ``v`` (:func:`bench.score.compose.level_uncertainty`)
+    into ``doc["verdict"]``, and its lines on stderr."""
+    from bench.score.compose import level_uncertainty
+    from bench.score.level_uncertainty import format_lines
 
-    from bench.score.level_uncertainty import format_lines, level_probabilities
-
-    theta, cov = np.asarray(theta, dtype=float), np.asarray(cov, dtype=float)
-    if theta.shape[0] < 5 or cov.shape[0] < 5 or not np.all(np.isfinite(cov[:5, :5])):
-        doc["verdict"]["level_uncertainty"] = None
-        return
     per_draw = doc.get("n_alpha_source", "").startswith("airspeed")  # V / (g T_theta2) per draw
-    fc = {"category": v.category, "class": v.aircraft_class, "airspeed_m_s": airspeed,
-          "n_alpha_g_per_rad": None if per_draw else v.n_alpha_g_per_rad}
-    result = level_probabilities(theta[:5], cov[:5, :5], fc)
-    result["covariance_theta"] = cov[:5, :5].tolist()
+    result = level_uncertainty(theta, cov, v, airspeed, per_draw)
     doc["verdict"]["level_uncertainty"] = result
-    for line in format_lines(result):
+    for line in format_lines(result) if result else []:
         _log(f"identify: {line}")
 
 
@@ -629,7 +630,8 @@ def _add_level_uncertainty(doc, theta, cov, v, airspeed) -> None:
 _PITCH_VERDICT_OPTIONS = {"zeta": "--zeta", "omega": "--omega", "tau": "--tau",
                           "n_alpha": "--n-alpha", "airspeed": "--airspeed",
                           "altitude": "--altitude",
-                          "level3_damping_min": "--level3-damping-min-above-20000ft"}
+                          "level3_damping_min": "--level3-damping-min-above-20000ft",
+                          "boundaries": "--boundaries", "flight_phase": "--flight-phase"}
 _LATERAL_VERDICT_OPTIONS = {"t_r": ("--t-r", "t_r_s"), "tau_p": ("--tau-p", "tau_p_s"),
                             "zeta_d": ("--zeta-d", "zeta_d"),
                             "omega_d": ("--omega-d", "omega_d_rad_s"),
@@ -724,13 +726,21 @@ def cmd_verdict(args) -> int:
         where = f"{args.estimate}: tau_s" if args.estimate else "--tau"
         raise _UsageError(f"{where} {tau:g}: above {MAX_PLAUSIBLE_TAU_S:g} s, no aircraft's "
                           f"equivalent delay; tau is in seconds (did you mean {tau / 1000:g} s?)")
+    from bench.score import compose
+
+    extra = _boundaries(args)
+    inv_t_loes = inv_t if args.estimate else args.inv_t_theta2
+    pitch = compose.loes_pitch_criteria(zeta, omega, tau, inv_t_loes, args.category)
     v = _level_verdict(zeta, omega, tau, inv_t, args.n_alpha, args.airspeed, args.category,
                        f"{args.estimate}:" if args.estimate else None,
                        aircraft_class=args.aircraft_class, altitude_m=args.altitude,
-                       level3_damping_min_above_20000ft=args.level3_damping_min)
+                       level3_damping_min_above_20000ft=args.level3_damping_min,
+                       flight_phase=args.flight_phase, extra_criteria=extra,
+                       extra_inputs={**compose.bandwidth_inputs(pitch),
+                                     **({"inv_t_theta2_rad_s": inv_t_loes}
+                                        if inv_t is None and inv_t_loes is not None else {})})
     doc = v.to_dict()
-    doc["pitch_criteria"] = _verdict_pitch_criteria(
-        zeta, omega, tau, inv_t if args.estimate else args.inv_t_theta2)
+    doc["pitch_criteria"] = pitch
     if args.estimate:
         from bench.score.level_uncertainty import format_lines, level_probabilities
 
@@ -748,28 +758,16 @@ def cmd_verdict(args) -> int:
         print(f"  ({doc['level_uncertainty']['covariance']})")
     if args.json != "-":
         cls = f", Class {doc['class']}" if doc["class"] else ""
-        print(f"category {doc['category']}{cls}: Level {doc['level']} overall")
+        print(f"category {doc['category']}{cls}: Level {doc['level']} overall ({doc['phase']})")
         if doc["reason"]:
             print(f"  worse than Level 3: {doc['reason_text']} {doc['reason_value']}")
-        for name, level in doc["criteria"].items():
-            print(f"  {name:12s} Level {level}")
+        for line in compose.verdict_lines(doc):
+            print(line)
         if doc["altitude_note_applied"]:
             print("  Table IV altitude note applied: Level 3 damping minimum "
                   f"{args.level3_damping_min:g} above 20 000 ft (procuring activity's approval)")
         _print_pitch_criteria(doc["pitch_criteria"])
     return 0
-
-
-def _verdict_pitch_criteria(zeta, omega, tau, inv_t) -> dict:
-    """Bandwidth and dropback of the verdict's LOES (its gain does not enter either), or why
-    not: both need 1/T_theta2."""
-    from bench import loes
-    from bench.score import bandwidth
-
-    if inv_t is None:
-        why = {"reason": "needs 1/T_theta2: give --estimate FILE or --inv-t-theta2"}
-        return {"loes_bandwidth": why, "loes_dropback": dict(why)}
-    return bandwidth.pitch_criteria(loes.from_modal(zeta, omega, inv_t, tau))
 
 
 def cmd_tune(args) -> int:
@@ -1033,6 +1031,9 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
     i.add_argument("--alpha", metavar="COL", help="angle-of-attack column, see --alpha-unit")
     i.add_argument("--alpha-unit", choices=("rad", "deg"), default="rad",
                    help="unit of the --alpha column")
+    i.add_argument("--boundaries", metavar="FILE",
+                   help="TOML Level boundaries of a criterion the bench ships none for (e.g. "
+                        "the bandwidth figure), labelled with the file's source (with --category)")
     if with_settings:
         _add_setting_options(i)
     i.set_defaults(func=cmd_identify)
@@ -1070,6 +1071,12 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
                     help="flight-phase category A, B or C (no default)")
     vd.add_argument("--class", dest="aircraft_class", choices=_classes(),
                     help="aircraft class (MIL-F-8785C 3.1.1): required with --category C")
+    vd.add_argument("--boundaries", metavar="FILE",
+                    help="TOML Level boundaries of a criterion the bench ships none for (e.g. "
+                         "the bandwidth / phase-delay figure), labelled with the file's source")
+    vd.add_argument("--flight-phase", metavar="PHASE",
+                    help="MIL-F-8785C 1.5 flight phase (CO, GA, PA ...), named beside the "
+                         "category")
     vd.add_argument("--altitude", type=float, metavar="M",
                     help="altitude, m (for --level3-damping-min-above-20000ft)")
     vd.add_argument("--level3-damping-min-above-20000ft", type=float, metavar="ZETA",

@@ -145,10 +145,22 @@ def test_gibson_region_edges(db, qr, inside, why):
 
 def test_pitch_criteria_of_a_loes_and_a_plant():
     theta = loes.from_modal(0.612, 1.017, 0.512, 0.0474)
-    out = bw.pitch_criteria(theta, (W, loes.response(theta, W)))
+    out = bw.pitch_criteria(theta, (W, loes.response(theta, W)), category="A")
     assert out["plant_bandwidth"]["omega_bw_rad_s"] == pytest.approx(
         out["loes_bandwidth"]["omega_bw_rad_s"], rel=1e-3)
     assert out["loes_dropback"]["in_region"] is False
+
+
+@pytest.mark.parametrize("category", ["B", "C", None])
+def test_gibson_region_not_applicable_outside_category_a(category):
+    """Gibson's region is for Category A precision tracking: elsewhere the values stay and the
+    region is 'not applicable' (issue #26)."""
+    theta = loes.from_modal(0.612, 1.017, 0.512, 0.0474)
+    a = bw.pitch_criteria(theta, category="A")["loes_dropback"]
+    other = bw.pitch_criteria(theta, category=category)["loes_dropback"]
+    assert other["db_over_qss_s"] == a["db_over_qss_s"]
+    assert other["in_region"] is None and a["in_region"] is False
+    assert other["region_reason"].startswith("region not applicable")
     assert bw.pitch_criteria(np.full(5, np.nan))["loes_dropback"] == {"reason": "no finite LOES"}
 
 

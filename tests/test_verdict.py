@@ -116,7 +116,9 @@ FLOORS = [
     ("A", "omega_rad_s", 1.0, {"n_alpha_g_per_rad": 1.0}, 1, 2),  # CAP 1.0
     ("A", "omega_rad_s", 0.6, {"n_alpha_g_per_rad": 1.0}, 2, 3),  # CAP 0.36
     ("C", "omega_rad_s", 0.853, {"n_alpha_g_per_rad": 3.0}, 1, 2),  # CAP 0.24
-    ("C", "omega_rad_s", 0.6, {"n_alpha_g_per_rad": 3.0}, 2, 4),  # CAP 0.12
+    # Figure 3's "omega_sp shall always exceed 0.6 rad/s" is Level 3's (Level 2 has its n/alpha
+    # floor instead): at n/alpha 1.5 (below Level 2's 1.7) the point is Level 3 down to 0.6
+    ("C", "omega_rad_s", 0.6, {"n_alpha_g_per_rad": 1.5}, 3, 4),  # CAP 0.24
     ("C", "n_alpha_g_per_rad", 2.7, {"omega_rad_s": 1.0}, 1, 2),  # CAP 0.37
     ("C", "n_alpha_g_per_rad", 1.7, {"omega_rad_s": 1.0}, 2, 3),  # CAP 0.59
 ]

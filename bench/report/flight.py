@@ -416,7 +416,8 @@ def _pitch_criteria(doc: dict, curves: dict, why_not: str | None) -> dict:
 
     if why_not is None:
         out = bandwidth.pitch_criteria([doc["estimate"][k] for k in loes.PARAMS],
-                                       band_rad_s=doc["band_rad_s"])
+                                       band_rad_s=doc["band_rad_s"],
+                                       category=(doc.get("verdict") or {}).get("category"))
     else:
         out = {"loes_bandwidth": {"reason": why_not}, "loes_dropback": {"reason": why_not}}
     excited = curves["excited"]

@@ -87,7 +87,10 @@ def dropback_text(result: dict | None) -> str:
     """A :func:`bench.score.bandwidth.dropback` result in words, with Gibson's region."""
     if not result or result.get("db_over_qss_s") is None:
         return f"n/a ({(result or {}).get('reason', 'no LOES')})"
-    where = ("inside Gibson's satisfactory region" if result["in_region"]
-             else f"outside Gibson's satisfactory region: {result['region_reason']}")
+    if result.get("in_region") is None:
+        where = result.get("region_reason") or "region not applicable"
+    else:
+        where = ("inside Gibson's satisfactory region" if result["in_region"]
+                 else f"outside Gibson's satisfactory region: {result['region_reason']}")
     return (f"DB/q_ss {result['db_over_qss_s']:.3f} s, q_peak/q_ss "
             f"{result['qpeak_over_qss']:.2f}, {where}")

@@ -40,7 +40,10 @@ satisfactory region for precision pitch tracking. Its corners here, (DB/q_ss, q_
 (0, 1), (0, 3), (0.06, 3), (0.3, 1), are a transcription in public TU Delft AE4301 F-16 control
 design code, not Gibson's printed figure; another transcription of the same course draws the
 upper edge from (0.08, 3) to (0.3, 0). Hendarko gives the acceptable q_peak/q_ss range 1-3 and
-Gibson's later preference for zero dropback. Region membership is reported, not a Level.
+Gibson's later preference for zero dropback. Region membership is reported, not a Level, and
+only where the region applies: Gibson drew it for precision pitch tracking, i.e. Category A
+(:data:`GIBSON_CATEGORIES`); for another category (or none given) the values are reported with
+``in_region`` None and "region not applicable".
 """
 
 from __future__ import annotations
@@ -50,7 +53,8 @@ import math
 import numpy as np
 import scipy.signal
 
-__all__ = ["NO_BANDWIDTH_LEVEL", "GIBSON_REGION", "pitch_bandwidth", "loes_bandwidth",
+__all__ = ["NO_BANDWIDTH_LEVEL", "GIBSON_REGION", "GIBSON_CATEGORIES", "gibson_applicability",
+           "pitch_bandwidth", "loes_bandwidth",
            "dropback", "loes_dropback", "gibson_region", "pitch_criteria", "DENSE_GRID_RAD_S"]
 
 NO_BANDWIDTH_LEVEL = ("no Level: MIL-STD-1797A Appendix A's bandwidth boundaries were not found "
@@ -58,6 +62,8 @@ NO_BANDWIDTH_LEVEL = ("no Level: MIL-STD-1797A Appendix A's bandwidth boundaries
 
 # (DB/q_ss s, q_peak/q_ss) corners of the satisfactory region, counter-clockwise (module text)
 GIBSON_REGION = ((0.0, 1.0), (0.3, 1.0), (0.06, 3.0), (0.0, 3.0))
+# the flight-phase categories Gibson's region is drawn for: up-and-away precision tracking
+GIBSON_CATEGORIES = ("A",)
 
 # grid on which a known response (a LOES) is evaluated: 0.01-300 rad/s, 3000 log-spaced points
 DENSE_GRID_RAD_S = np.logspace(-2.0, math.log10(300.0), 3000)
@@ -234,7 +240,21 @@ def gibson_region(db_over_qss_s: float, qpeak_over_qss: float) -> tuple[bool, st
     return True, "inside the satisfactory region"
 
 
-def pitch_criteria(theta, plant=None, band_rad_s=None) -> dict:
+def gibson_applicability(result: dict, category: str | None) -> dict:
+    """``result`` of :func:`dropback` with the region judged only where it applies.
+
+    For a category outside :data:`GIBSON_CATEGORIES` (or None) the dropback values stay and
+    ``in_region`` becomes None with ``region_reason`` "region not applicable: ...".
+    """
+    if result.get("db_over_qss_s") is None or category in GIBSON_CATEGORIES:
+        return result
+    where = f"Category {category}" if category else "no category given"
+    return {**result, "in_region": None,
+            "region_reason": ("region not applicable: Gibson's satisfactory region is for "
+                              f"Category A precision pitch tracking ({where})")}
+
+
+def pitch_criteria(theta, plant=None, band_rad_s=None, category: str | None = None) -> dict:
     """Bandwidth and dropback of a LOES, and the bandwidth of a plant response beside it.
 
     Parameters
@@ -247,6 +267,9 @@ def pitch_criteria(theta, plant=None, band_rad_s=None) -> dict:
     band_rad_s : tuple, optional
         The band the LOES was fitted over: a bandwidth frequency above it is the LOES's
         extrapolation, not the data's, and ``loes_bandwidth["extrapolated"]`` says so.
+    category : str or None, optional
+        Flight-phase category: Gibson's region is judged for Category A only
+        (:func:`gibson_applicability`).
 
     Returns
     -------
@@ -259,7 +282,7 @@ def pitch_criteria(theta, plant=None, band_rad_s=None) -> dict:
     if np.all(np.isfinite(theta)):
         with np.errstate(all="ignore"):
             out["loes_bandwidth"] = loes_bandwidth(theta)
-            out["loes_dropback"] = loes_dropback(theta)
+            out["loes_dropback"] = gibson_applicability(loes_dropback(theta), category)
         if band_rad_s is not None:
             out["loes_bandwidth"]["extrapolated"] = _beyond(out["loes_bandwidth"],
                                                             float(band_rad_s[1]))

@@ -39,6 +39,7 @@ import numpy as np
 
 from bench import loes
 from bench.score import bandwidth
+from bench.score import criteria as crit
 from bench.score import n_alpha as n_alpha_mod
 from bench.score.verdict import (
     ENVELOPE_BAND_RAD_S,
@@ -49,7 +50,8 @@ from bench.score.verdict import (
 )
 
 __all__ = ["CRITERIA", "LEVELS", "NO_FIT", "SHARES", "evaluate_study", "evaluate_case", "judge",
-           "aircraft_class", "median_theta", "plant_response", "mismatch", "pitch_criteria"]
+           "aircraft_class", "median_theta", "plant_response", "bandwidth_response", "mismatch",
+           "pitch_criteria", "user_criteria", "verdict_lines"]
 
 CRITERIA = ("damping", "cap", "time_delay")
 LEVELS = ("1", "2", "3", "4")
@@ -67,6 +69,25 @@ def plant_response(store, case_index: int) -> tuple[np.ndarray, np.ndarray] | No
     return arr["omega_rad_s"], arr["re"] + 1j * arr["im"]
 
 
+def bandwidth_response(store, case_index: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The plant's response on its bandwidth grid (``plant_bandwidth/N``, reaching past
+    2 omega_180), else on the truth's grid (:func:`plant_response`); None if neither is stored."""
+    arr = store.arrays(f"plant_bandwidth/{case_index}")
+    if arr is None:
+        return plant_response(store, case_index)
+    return arr["omega_rad_s"], arr["re"] + 1j * arr["im"]
+
+
+def user_criteria(store) -> tuple:
+    """The criterion of the study's ``[verdict] boundaries`` file, as stored with the study."""
+    from bench.score import user_boundaries
+
+    given = (store.meta().get("verdict") or {}).get("boundaries")
+    if not given:
+        return ()
+    return (user_boundaries.from_dict(given["content"], given["path"]),)
+
+
 def median_theta(runs: list[dict]) -> np.ndarray | None:
     """Element-wise median of ``b1, b0, a1, a0, tau_s`` over the converged runs (None if none)."""
     rows = [[r["estimate"][k] for k in loes.PARAMS] for r in runs
@@ -76,7 +97,8 @@ def median_theta(runs: list[dict]) -> np.ndarray | None:
     return np.median(np.asarray(rows, dtype=float), axis=0)
 
 
-def judge(params: dict, flight_condition: dict) -> dict:
+def judge(params: dict, flight_condition: dict, detail: bool = False, extra_criteria=(),
+          extra_inputs=None) -> dict:
     """MIL-STD-1797A short-term pitch verdict of one LOES under a flight condition.
 
     Every LOES gets a Level: an unstable or non-minimum-phase LOES is Level 4 with a fixed
@@ -91,6 +113,12 @@ def judge(params: dict, flight_condition: dict) -> dict:
         ``category``, ``class`` (needed for Category C), ``altitude_m``, and
         ``n_alpha_g_per_rad`` or, when that is None, ``airspeed_m_s`` (each LOES then gets its
         own V / (g T_theta2), :func:`bench.score.n_alpha.n_alpha`).
+    detail : bool, optional
+        Add each criterion's source, margin and flips (``Verdict.detail_dict``); off for the
+        Monte Carlo runs.
+    extra_criteria, extra_inputs : optional
+        A user's criteria and further inputs (bandwidth) for them
+        (:func:`bench.score.verdict.verdict`).
 
     Returns
     -------
@@ -122,14 +150,20 @@ def judge(params: dict, flight_condition: dict) -> dict:
         v = verdict(zeta, omega, params.get("tau_s"), n_alpha,
                     flight_condition.get("category"), inv_t,
                     aircraft_class=aircraft_class(flight_condition),
-                    altitude_m=flight_condition.get("altitude_m"), a0=params.get("a0"))
+                    altitude_m=flight_condition.get("altitude_m"), a0=params.get("a0"),
+                    detail=detail, airspeed_m_s=flight_condition.get("airspeed_m_s"),
+                    flight_phase=flight_condition.get("flight_phase"),
+                    extra_inputs=extra_inputs, extra_criteria=tuple(extra_criteria))
     except VerdictInputError as exc:
         return {"level": None, "reason": str(exc)}
-    return {"level": v.level, "criteria": dict(v.criteria),
-            "zeta": v.zeta if _finite(v.zeta) else None,
-            "omega_rad_s": v.omega_rad_s if _finite(v.omega_rad_s) else None,
-            "tau_s": v.tau_s, "cap": v.cap, "n_alpha_g_per_rad": v.n_alpha_g_per_rad,
-            "reason": v.reason, "reason_value": dict(v.reason_value)}
+    out = {"level": v.level, "criteria": dict(v.criteria),
+           "zeta": v.zeta if _finite(v.zeta) else None,
+           "omega_rad_s": v.omega_rad_s if _finite(v.omega_rad_s) else None,
+           "tau_s": v.tau_s, "cap": v.cap, "n_alpha_g_per_rad": v.n_alpha_g_per_rad,
+           "reason": v.reason, "reason_value": dict(v.reason_value)}
+    if detail:
+        out.update(_json_safe(v.detail_dict()))
+    return out
 
 
 def aircraft_class(flight_condition: dict) -> str | None:
@@ -163,7 +197,7 @@ def mismatch(theta, omega_rad_s, h) -> dict:
             "not_checked_rad_s": [round(float(w), 4) for w in omega[~defined]]}
 
 
-def evaluate_case(store, case: dict) -> dict:
+def evaluate_case(store, case: dict, extra_criteria=()) -> dict:
     """Flying-qualities evaluation of one stored case (see :func:`evaluate_study`)."""
     runs = store.runs(case["case_index"])
     converged = [r for r in runs if r["converged"]]
@@ -173,14 +207,78 @@ def evaluate_case(store, case: dict) -> dict:
     reason = _unusable_flight_condition(fc)
     out["flight_condition"] = fc
     out["skipped"] = reason
+    out["pitch_criteria"] = pitch_criteria(store, case, converged,
+                                           category=(fc or {}).get("category"))
     if reason is None:
-        out.update(_verdicts(case, runs, fc))
+        out.update(_verdicts(case, runs, fc, extra_criteria, out["pitch_criteria"]))
     out["fit"] = _fit(store, case, converged)
-    out["pitch_criteria"] = pitch_criteria(store, case, converged)
+    if reason is None:
+        out["plant_levels"] = _plant_levels(out["pitch_criteria"], fc, extra_criteria)
+        out["verdict_lines"] = verdict_lines(out)
     return out
 
 
-def pitch_criteria(store, case: dict, converged: list[dict]) -> dict:
+def verdict_lines(ev: dict) -> list[str]:
+    """What the verdict of a case must say first: where the LOES verdict does not apply (the
+    mismatch leaves the envelopes), where another criterion disagrees with its Level, boundary
+    cases, and the truth's margins (:func:`bench.score.criteria.margin_lines`)."""
+    truth = ev.get("truth") or {}
+    level = truth.get("level")
+    lines = []
+    fit = ev.get("fit") or {}
+    for which in ("truth", "median"):
+        m = fit.get(which) or {}
+        if m.get("within_envelopes") is False:
+            where = _frequency_ranges(m.get("outside_rad_s") or [])
+            lines.append(f"LOES verdict not applicable ({which} LOES): the mismatch plant / LOES "
+                         f"leaves the MIL-STD-1797A Appendix A envelopes of maximum unnoticeable "
+                         f"added dynamics at {where} rad/s")
+    for name, r in (ev.get("plant_levels") or {}).items():
+        if r.get("level") is not None and level is not None and r["level"] != level:
+            lines.append(f"the plant's {name} says Level {r['level']} where the truth LOES says "
+                         f"Level {level} ({r['source']})")
+    lines += [f"truth LOES: {c}" for c in truth.get("conflicts") or []]
+    drop = ((ev.get("pitch_criteria") or {}).get("truth") or {}).get("loes_dropback") or {}
+    if drop.get("in_region") is False and level == 1:
+        lines.append(f"Gibson's dropback of the truth LOES is outside his satisfactory region "
+                     f"({drop.get('region_reason')}) where the LOES verdict says Level 1")
+    lines += [f"boundary case (truth LOES): {c}" for c in truth.get("boundary_cases") or []]
+    lines += [f"truth LOES {line}" for line in crit.margin_lines(truth.get("levels") or {})]
+    return lines
+
+
+def _frequency_ranges(omegas: list[float]) -> str:
+    if not omegas:
+        return "no frequency"
+    if len(omegas) <= 4:
+        return ", ".join(f"{w:.3g}" for w in omegas)
+    return f"{len(omegas)} frequencies from {min(omegas):.3g} to {max(omegas):.3g}"
+
+
+def _plant_levels(pitch: dict, fc: dict, extra_criteria) -> dict:
+    """Levels of the user's criteria on the plant's own bandwidth / phase delay."""
+    plant = pitch.get("plant") or {}
+    inputs = {k: plant[k] for k in ("omega_bw_rad_s", "tau_p_s") if plant.get(k) is not None}
+    if not inputs or not extra_criteria:
+        return {}
+    condition = {"category": fc.get("category"), "class": aircraft_class(fc)}
+    out = {}
+    for c in extra_criteria:
+        r = c.judge(inputs, condition)
+        if r is not None:
+            out[c.name] = _json_safe(r.to_dict())
+    return out
+
+
+def _json_safe(doc):
+    if isinstance(doc, dict):
+        return {k: _json_safe(v) for k, v in doc.items()}
+    if isinstance(doc, list | tuple):
+        return [_json_safe(v) for v in doc]
+    return None if isinstance(doc, float) and not math.isfinite(doc) else doc
+
+
+def pitch_criteria(store, case: dict, converged: list[dict], category: str | None = None) -> dict:
     """Bandwidth / phase delay and dropback beside the LOES verdict (module docstring).
 
     Returns
@@ -191,15 +289,16 @@ def pitch_criteria(store, case: dict, converged: list[dict]) -> dict:
         :func:`bench.score.bandwidth.pitch_criteria` of those LOES (``median`` None without a
         converged run).
     """
-    response = plant_response(store, case["case_index"])
+    response = bandwidth_response(store, case["case_index"])
     plant = (bandwidth.pitch_bandwidth(*response) if response is not None else
              {"reason": f"no plant response stored (arrays plant/{case['case_index']})"})
     truth = np.array([case["truth"].get(k, math.nan) for k in loes.PARAMS], dtype=float)
     theta = median_theta(converged)
     band = case["truth"].get("band_rad_s")
-    return {"plant": plant, "truth": bandwidth.pitch_criteria(truth, band_rad_s=band),
-            "median": (bandwidth.pitch_criteria(theta, band_rad_s=band) if theta is not None
-                       else None)}
+    return {"plant": plant,
+            "truth": bandwidth.pitch_criteria(truth, band_rad_s=band, category=category),
+            "median": (bandwidth.pitch_criteria(theta, band_rad_s=band, category=category)
+                       if theta is not None else None)}
 
 
 def evaluate_study(store) -> list[dict]:
@@ -246,7 +345,8 @@ def evaluate_study(store) -> list[dict]:
     >>> cases[0]["truth"]["level"], cases[0]["level_fractions"]  # doctest: +SKIP
     (1, {'1': 1.0, '2': 0.0, '3': 0.0, '4': 0.0, 'no_fit': 0.0})
     """
-    return [evaluate_case(store, case) for case in store.cases()]
+    extra = user_criteria(store)
+    return [evaluate_case(store, case, extra) for case in store.cases()]
 
 
 # --- helpers ---------------------------------------------------------------------------------
@@ -280,8 +380,15 @@ def _shares(levels: list[int], runs: int) -> dict[str, float] | None:
     return out
 
 
-def _verdicts(case: dict, runs: list[dict], fc: dict) -> dict:
+def _verdicts(case: dict, runs: list[dict], fc: dict, extra=(), pitch=None) -> dict:
     converged = [r for r in runs if r["converged"]]
+    pitch = pitch or {}
+
+    def detailed(params, which):
+        bw = ((pitch.get(which) or {}).get("loes_bandwidth")) or {}
+        inputs = {k: bw[k] for k in ("omega_bw_rad_s", "tau_p_s") if bw.get(k) is not None}
+        return judge(params, fc, detail=True, extra_criteria=extra, extra_inputs=inputs)
+
     judged = [judge(r["estimate"], fc) for r in converged]
     ok = [j for j in judged if j["level"] is not None]
     theta = median_theta(converged)
@@ -290,7 +397,7 @@ def _verdicts(case: dict, runs: list[dict], fc: dict) -> dict:
         params = dict(zip(loes.PARAMS, (float(x) for x in theta), strict=True))
         params.update(loes.derived(theta))
         params = {k: v if _finite(v) else None for k, v in params.items()}  # JSON: no NaN
-        median = {"params": params, "verdict": judge(params, fc)}
+        median = {"params": params, "verdict": detailed(params, "median")}
     cls = (case.get("info") or {}).get("truth_complex_ls")
     overall = [j["level"] for j in ok]
     source = n_alpha_mod.n_alpha(fc) if fc.get("n_alpha_g_per_rad") is not None else None
@@ -299,8 +406,9 @@ def _verdicts(case: dict, runs: list[dict], fc: dict) -> dict:
         "class": aircraft_class(fc),
         "n_alpha_source": (fc.get("n_alpha_source") or source.source) if source else "airspeed",
         "n_alpha_g_per_rad": fc.get("n_alpha_g_per_rad"),
-        "truth": judge(case["truth"], fc),
-        "truth_complex_ls": judge(cls, fc) if cls else None,
+        "phase": crit.phase_text(fc),
+        "truth": detailed(case["truth"], "truth"),
+        "truth_complex_ls": judge(cls, fc, detail=True) if cls else None,
         "judged": len(ok),
         "not_judged": dict(Counter(j["reason"] for j in judged if j["level"] is None)),
         "no_fit": len(runs) - len(ok),

@@ -1,7 +1,9 @@
-"""Flying-qualities verdict of a pitch LOES under MIL-STD-1797A, and the LOES mismatch envelopes.
+"""Flying-qualities verdict of a pitch LOES (MIL-F-8785C numbers as MIL-STD-1797A 4.2.1.2 uses
+them), and the LOES mismatch envelopes.
 
-The short-term pitch criteria of MIL-STD-1797A 4.2.1.2 (short-period damping, the CAP / omega_sp
-boundaries and the equivalent time delay) are applied to an identified LOES
+The short-term pitch criteria of MIL-STD-1797A 4.2.1.2 with the numbers of MIL-F-8785C (Table IV
+damping, Figures 1-3 CAP / omega_sp, 3.5.3 / Table XIV delay; :mod:`bench.score.boundaries` holds
+each number with its source) are applied to an identified LOES
 ``(b1 s + b0) / (s^2 + a1 s + a0) * exp(-tau_s s)``. Each criterion gets a Level, 1, 2, 3, or 4 for
 worse than Level 3, and the overall Level is the worst of them.
 
@@ -14,9 +16,10 @@ Sources. MIL-STD-1797A (30 January 1990, reinstated by Notice 3, 2004) states it
 requirement in terms of equivalent-system parameters and, for the damping and CAP / omega_sp
 boundaries, takes the numbers of MIL-F-8785C (5 November 1980) 3.2.2.1.1 and 3.2.2.1.2. The numbers
 below are cited to the MIL-F-8785C paragraph, table or figure they are printed in; the
-transcriptions used to check them are named where they are used. The omega_sp * T_theta2 limits of
-MIL-STD-1797A Appendix A are not implemented (no checkable source was found; see the comment
-after ``_TIME_DELAY_MAX_S``).
+transcriptions used to check them are in :mod:`bench.score.boundaries`. The omega_sp T_theta2
+limits of MIL-STD-1797A Appendix A, whose sources disagree, are a criterion beside the Level
+(:class:`bench.score.criteria.OmegaTTheta2Criterion`), as is every plugin criterion; each Level
+carries its source and margin (``Verdict.details``).
 
 The LOES-free alternatives of 4.2.1.2, the pitch-attitude bandwidth / phase delay and Gibson's
 dropback, are in :mod:`bench.score.bandwidth`; they are reported beside this verdict, not folded
@@ -37,6 +40,8 @@ import numpy as np
 from bench import loes
 from bench.checks import CATEGORIES, CLASSES  # MIL-STD-1797A 1.3.3, MIL-F-8785C 3.1.1
 from bench.errors import BenchError
+from bench.score import boundaries as bd
+from bench.score import criteria as crit
 
 __all__ = [
     "CATEGORIES",
@@ -72,25 +77,16 @@ class VerdictInputError(BenchError, ValueError):
     """A flying-qualities input breaks a rule: names the argument and the rule."""
 
 
-# --- Short-period damping ratio -------------------------------------------------------------
-# MIL-F-8785C 3.2.2.1.2, Table IV "Short-period damping ratio limits" (p. 13), used unchanged by
-# MIL-STD-1797A 4.2.1.2 for the equivalent damping ratio zeta_sp. (min, max) per Level; Level 3
-# has no maximum. Table IV footnote: the Level 3 minimum of 0.15 "may be reduced at altitudes
-# above 20,000 ft if approved by the procuring activity": the standard gives no reduced value, so
-# it is applied only as an explicit option (``level3_damping_min_above_20000ft``, the approved
-# value), off by default, and only where ``altitude_m`` > 6096 m. Cross-checked with
-# the Table IV transcriptions in TLmaK0/avl-editor docs/mil-f-8785c.md and in the page-image table
-# of a MIL-F-8785C rule test (tFqRulesR2.m); C. Regan's MIL-STD-1797A CapCrit.m (2006) has the
-# same Level 1 and 2 boxes but a Level 3 minimum of 0.10 for Category B, marked "TODO: check";
-# Table IV prints 0.15 for all categories, which is what is used.
+# --- The limits: bench.score.boundaries holds every number with its source ------------------
+# Short-period damping ratio: MIL-F-8785C 3.2.2.1.2, Table IV (p. 13), used unchanged by
+# MIL-STD-1797A 4.2.1.2 for zeta_sp; (min, max) per Level, Level 3 without a maximum. The Table IV
+# footnote's reduced Level 3 minimum above 20 000 ft is an explicit option only
+# (``level3_damping_min_above_20000ft``), off by default.
 _DAMPING_LIMITS: dict[str, dict[int, tuple[float, float]]] = {
-    "A": {1: (0.35, 1.30), 2: (0.25, 2.00), 3: (0.15, math.inf)},
-    "B": {1: (0.30, 2.00), 2: (0.20, 2.00), 3: (0.15, math.inf)},
-    "C": {1: (0.35, 1.30), 2: (0.25, 2.00), 3: (0.15, math.inf)},
-}
+    cat: {lv: (low.value, high.value) for lv, (low, high) in rows.items()}
+    for cat, rows in bd.DAMPING.items()}
 
 
-# --- CAP = omega_sp^2 / (n/alpha), with the omega_sp and n/alpha floors -----------------------
 @dataclass(frozen=True)
 class _CapBox:
     """One Level's region of an omega_sp versus n/alpha figure (all limits inclusive)."""
@@ -100,73 +96,19 @@ class _CapBox:
     omega_min_rad_s: float = 0.0
     n_alpha_min_g_per_rad: float = 0.0
 
-    def contains(self, cap: float, omega_rad_s: float, n_alpha_g_per_rad: float) -> bool:
-        return (
-            self.cap_min <= cap <= self.cap_max
-            and omega_rad_s >= self.omega_min_rad_s
-            and n_alpha_g_per_rad >= self.n_alpha_min_g_per_rad
-        )
 
-
-# MIL-F-8785C 3.2.2.1.1, Figures 1-3 "Short-period frequency requirements" (pp. 14-16), the
-# omega_sp / (n/alpha) boundaries MIL-STD-1797A 4.2.1.2 keeps for the equivalent omega_sp. The
-# sloped boundaries are lines of constant CAP (value printed on each line); the figures say they
-# continue as straight lines outside the plotted range.
+# CAP = omega_sp^2 / (n/alpha) with the omega_sp and n/alpha floors: MIL-F-8785C 3.2.2.1.1,
+# Figures 1-3 (pp. 14-16); the readings of the drawn floors and their uncertainties are in
+# bench.score.boundaries.CAP.
 _CAP_LIMITS: dict[str, dict[int, _CapBox]] = {
-    # Figure 1, Category A (p. 14): Level 1 0.28 <= CAP <= 3.6 with omega_sp >= 1.0 rad/s;
-    # Level 2 0.16 <= CAP <= 10 with omega_sp >= 0.6 rad/s; Level 3 CAP >= 0.16 (no floor).
-    # Same corners in C. Regan's MIL-STD-1797A ShortPeriodCrit.m (Appendix A 4.2.1.2).
-    "A": {
-        1: _CapBox(0.28, 3.6, omega_min_rad_s=1.0),
-        2: _CapBox(0.16, 10.0, omega_min_rad_s=0.6),
-        3: _CapBox(0.16, math.inf),
-    },
-    # Figure 2, Category B (p. 15): Level 1 0.085 <= CAP <= 3.6; Level 2 0.038 <= CAP <= 10;
-    # Level 3 CAP >= 0.038. Figure 2 draws no omega_sp or n/alpha floor.
-    "B": {
-        1: _CapBox(0.085, 3.6),
-        2: _CapBox(0.038, 10.0),
-        3: _CapBox(0.038, math.inf),
-    },
-    # Figure 3, Category C (p. 16), Classes I, II-C and IV: Level 1 0.16 <= CAP <= 3.6,
-    # Level 2 0.096 <= CAP <= 10, Level 3 CAP >= 0.096, with omega_sp "shall always exceed
-    # 0.6 rad/s" for Levels 2 and 3. The Level 1 omega_sp floor and the n/alpha floors are drawn,
-    # not printed: 0.853 rad/s, 2.7 and 1.7 g/rad are the values read off the figure (+/- 0.01)
-    # in the MIL-F-8785C page-image table of tFqRulesR2.m; the MathWorks Aerospace Toolbox
-    # transcription (Aero.internal.FlyingQualities.MIL8785C.Longitudinal.ShortPeriod
-    # levelOneBounds / levelTwoBounds "C", tags "Classes I, II-C, IV") draws the same corners at
-    # n/alpha 2.7 and 1.67 g/rad (the Level 3 CAP line at omega_sp 0.4), omega_sp 0.88 and 0.6.
-    # Other sources disagree on the Level 2 CAP limit: TLmaK0/avl-editor docs/mil-f-8785c.md
-    # reads 0.036 and C. Regan's CapCrit.m 0.05; 0.096 is what the page-image reading, the
-    # MathWorks Level 3 line (omega_sp 0.31 at n/alpha 1) and the common textbook quotation give.
-    "C": {
-        1: _CapBox(0.16, 3.6, omega_min_rad_s=0.853, n_alpha_min_g_per_rad=2.7),
-        2: _CapBox(0.096, 10.0, omega_min_rad_s=0.6, n_alpha_min_g_per_rad=1.7),
-        3: _CapBox(0.096, math.inf, omega_min_rad_s=0.6),
-    },
-    # Figure 3, Category C, Classes II-L and III (the figure's second set of floors), from the
-    # MathWorks transcription above (tags "Level 1 - Classes II-L, III", "Level 2 - Classes
-    # II-L, III"): Level 1 n/alpha >= 2.0 g/rad and omega_sp >= 0.7 rad/s; Level 2 omega_sp >=
-    # 0.4 rad/s down to the figure's left edge at n/alpha 1 g/rad (no floor drawn beyond it, none
-    # applied); Level 3 the CAP line only (the 0.6 rad/s floor above is that of Classes I, II-C,
-    # IV). Not re-read against the printed figure.
-    "C-large": {
-        1: _CapBox(0.16, 3.6, omega_min_rad_s=0.7, n_alpha_min_g_per_rad=2.0),
-        2: _CapBox(0.096, 10.0, omega_min_rad_s=0.4),
-        3: _CapBox(0.096, math.inf),
-    },
-}
+    table: {lv: _CapBox(*(row[k].value for k in ("cap_min", "cap_max", "omega_min_rad_s",
+                                                  "n_alpha_min_g_per_rad")))
+            for lv, row in rows.items()}
+    for table, rows in bd.CAP.items()}
 
-# --- Equivalent time delay ----------------------------------------------------------------
-# MIL-STD-1797A 4.2.1.2 (equivalent time delay tau_e of the pitch LOES), numbers from MIL-F-8785C
-# 3.5.3 "allowable airplane response delay": Level 1 0.10 s, Level 2 0.20 s, Level 3 0.25 s.
-# (The limits agree with every source consulted; the 8785C paragraph number was not re-read.)
-_TIME_DELAY_MAX_S: dict[int, float] = {1: 0.10, 2: 0.20, 3: 0.25}
-
-# omega_sp * T_theta2: MIL-STD-1797A Appendix A (4.2.1.2) plots omega_sp T_theta2 against zeta_sp
-# per category. The only transcription found (C. Regan's PitchRespCrit.m, 2006) is marked
-# "TODO: Check these values" and could not be checked against the standard's text, so this
-# criterion is left out rather than guessed; ``inv_t_theta2_rad_s`` is kept as an input only.
+# Equivalent time delay: MIL-F-8785C 3.5.3 (Level 1 0.10 s, Level 2 0.20 s, Level 3 0.25 s),
+# applied by MIL-STD-1797A 4.2.1.2 to the pitch LOES's tau_e.
+_TIME_DELAY_MAX_S: dict[int, float] = {lv: v.value for lv, v in bd.TIME_DELAY_MAX.items()}
 
 
 @dataclass(frozen=True)
@@ -212,6 +154,19 @@ class Verdict:
     reason: str | None = None
     reason_value: Mapping[str, float] = field(default_factory=dict, hash=False)
     altitude_note_applied: bool = False
+    details: Mapping[str, crit.CriterionResult] = field(default_factory=dict, hash=False)
+    flight_phase: str | None = None
+
+    @property
+    def governing(self) -> crit.CriterionResult | None:
+        """The criterion of the overall Level with the smallest margin (None without details)."""
+        at = [r for name, r in self.details.items()
+              if name in self.criteria and r.level == self.level and r.margin is not None]
+        return min(at, key=lambda r: abs(r.margin)) if at else None
+
+    def conflicts(self) -> list[str]:
+        """Criteria beside the overall Level that give another Level (one line each)."""
+        return crit.conflicts(self.details, self.level)
 
     def to_dict(self) -> dict:
         """Return the ``verdict --json`` document of interface v1 (plus the inputs and CAP).
@@ -241,6 +196,27 @@ class Verdict:
             "reason_text": REASONS.get(self.reason) if self.reason else None,
             "reason_value": dict(self.reason_value),
             "altitude_note_applied": self.altitude_note_applied,
+            **self.detail_dict(),
+        }
+
+    def detail_dict(self) -> dict:
+        """``source`` and ``margin`` of the overall Level, ``levels`` (every criterion's Level
+        with its source, margin and flips), ``conflicts``, ``boundary_cases``, ``phase``."""
+        gov = self.governing
+        sources = [r.source for n, r in self.details.items()
+                   if n in self.criteria and r.level == self.level]
+        if self.reason:
+            sources = sources or [REASONS[self.reason]]
+        return {
+            "source": "; ".join(dict.fromkeys(sources)) or None,
+            "margin": gov.margin if gov else None,
+            "margin_criterion": gov.name if gov else None,
+            "levels": {name: r.to_dict() for name, r in self.details.items()},
+            "conflicts": self.conflicts(),
+            "boundary_cases": [r.boundary_case for r in self.details.values()
+                               if r.boundary_case],
+            "phase": crit.phase_text({"category": self.category,
+                                      "flight_phase": self.flight_phase}),
         }
 
 
@@ -256,6 +232,11 @@ def verdict(
     altitude_m: float | None = None,
     level3_damping_min_above_20000ft: float | None = None,
     a0: float | None = None,
+    detail: bool = True,
+    airspeed_m_s: float | None = None,
+    flight_phase: str | None = None,
+    extra_inputs: Mapping[str, float] | None = None,
+    extra_criteria: tuple = (),
 ) -> Verdict:
     """Judge a pitch LOES against the MIL-STD-1797A short-term pitch criteria.
 
@@ -288,6 +269,17 @@ def verdict(
         used only above 20 000 ft; default None: not applied.
     a0 : float, optional
         The LOES's a0, kept as ``reason_value`` when ``omega_rad_s`` is NaN.
+    detail : bool, optional
+        Add every registered criterion's Level with its source, margin and flips
+        (``Verdict.details``, :mod:`bench.score.criteria`); False for Monte Carlo loops.
+    airspeed_m_s : float, optional
+        True airspeed, to state n/alpha flips as 1/T_theta2 = g n_alpha / V.
+    flight_phase : str, optional
+        MIL-F-8785C 1.5 flight phase (``"PA"``), named beside the category.
+    extra_inputs : mapping, optional
+        Further inputs for the criteria beside the Level (``omega_bw_rad_s``, ``tau_p_s``).
+    extra_criteria : tuple, optional
+        Criteria not registered (a user's boundaries file, :mod:`bench.score.user_boundaries`).
 
     Returns
     -------
@@ -310,6 +302,10 @@ def verdict(
     """
     category = _checked_category(category)
     aircraft_class = _checked_class(aircraft_class, category)
+    if flight_phase is not None and flight_phase not in bd.FLIGHT_PHASES[category]:
+        raise VerdictInputError(
+            f"flight_phase must be one of {', '.join(bd.FLIGHT_PHASES[category])} for Category "
+            f"{category} (MIL-F-8785C 1.5), got {flight_phase!r}")
     unstable_a0 = isinstance(omega_rad_s, float) and math.isnan(omega_rad_s)
     if not (unstable_a0 and isinstance(zeta, float) and math.isnan(zeta)):  # a0 <= 0: no zeta
         zeta = _checked_number("zeta", zeta, minimum=-math.inf, strict=True)
@@ -358,6 +354,15 @@ def verdict(
         "time_delay": _time_delay_level(tau_s),
     }
     level = _WORSE_THAN_LEVEL_3 if reason else max(criteria.values())
+    details = {}
+    if detail:
+        inputs = {"zeta": zeta, "omega_rad_s": None if unstable_a0 else omega_rad_s,
+                  "tau_s": tau_s, "n_alpha_g_per_rad": n_alpha_g_per_rad,
+                  "inv_t_theta2_rad_s": inv_t_theta2_rad_s, "cap": cap, **(extra_inputs or {})}
+        condition = {"category": category, "class": aircraft_class, "altitude_m": altitude_m,
+                     "airspeed_m_s": airspeed_m_s, "flight_phase": flight_phase,
+                     "level3_damping_min": level3_damping_min_above_20000ft if note else None}
+        details = crit.evaluate(inputs, condition, extra=tuple(extra_criteria))
     return Verdict(
         category=category,
         level=level,
@@ -372,6 +377,8 @@ def verdict(
         reason=reason,
         reason_value=MappingProxyType(reason_value),
         altitude_note_applied=bool(note),
+        details=MappingProxyType(details),
+        flight_phase=flight_phase,
     )
 
 
@@ -574,30 +581,19 @@ def mismatch_cost(omega_rad_s, g_hos, g_loes) -> float:
 
 # --- Helpers ---------------------------------------------------------------------------------
 def _damping_level(zeta: float, category: str, level3_min: float | None = None) -> int:
-    for level, (low, high) in _DAMPING_LIMITS[category].items():
-        if level == 3 and level3_min is not None:
-            low = level3_min
-        if low <= zeta <= high:
-            return level
-    return _WORSE_THAN_LEVEL_3
+    return crit.damping_level(zeta, category, level3_min)
 
 
 def _cap_table(category: str, aircraft_class: str | None) -> str:
-    return "C-large" if category == "C" and aircraft_class in ("II-L", "III") else category
+    return crit.cap_table(category, aircraft_class)
 
 
 def _cap_level(cap: float, omega_rad_s: float, n_alpha_g_per_rad: float, table: str) -> int:
-    for level, box in _CAP_LIMITS[table].items():
-        if box.contains(cap, omega_rad_s, n_alpha_g_per_rad):
-            return level
-    return _WORSE_THAN_LEVEL_3
+    return crit.cap_level(omega_rad_s, n_alpha_g_per_rad, table)
 
 
 def _time_delay_level(tau_s: float) -> int:
-    for level, tau_max_s in _TIME_DELAY_MAX_S.items():
-        if tau_s <= tau_max_s:
-            return level
-    return _WORSE_THAN_LEVEL_3
+    return crit.time_delay_level(tau_s)
 
 
 def _checked_category(category) -> str:
