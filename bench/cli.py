@@ -636,7 +636,9 @@ _LATERAL_VERDICT_OPTIONS = {"t_r": ("--t-r", "t_r_s"), "tau_p": ("--tau-p", "tau
                             "zeta_d": ("--zeta-d", "zeta_d"),
                             "omega_d": ("--omega-d", "omega_d_rad_s"),
                             "spiral_t2": ("--spiral-t2", "spiral_t2_s"),
-                            "phi_beta": ("--phi-beta", "phi_beta_ratio")}
+                            "phi_beta": ("--phi-beta", "phi_beta_ratio"),
+                            "zeta_rs": ("--zeta-rs", "zeta_rs"),
+                            "omega_rs": ("--omega-rs", "omega_rs_rad_s")}
 
 
 def _wrong_axis_options(args) -> None:
@@ -686,7 +688,9 @@ def _cmd_verdict_lateral(args) -> int:
         if doc["reason"]:
             print(f"  worse than Level 3: {doc['reason_text']}")
         for name, level in doc["criteria"].items():
-            print(f"  {name:22s} Level {level}")
+            r = doc["levels"][name]
+            m = "" if r["margin"] is None else f", margin {r['margin']:+.3g} {r['margin_unit']}"
+            print(f"  {name:22s} Level {level}{m}  [{r['source']}]")
     return 0
 
 
@@ -1098,6 +1102,11 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
     vd.add_argument("--phi-beta", type=float, metavar="RATIO",
                     help="lateral: |phi/beta|_d of the Dutch roll; above omega_d^2 |phi/beta| = "
                          "20 it raises the zeta_d omega_d minimum (MIL-F-8785C 3.3.1.1)")
+    vd.add_argument("--zeta-rs", type=float, metavar="Z",
+                    help="lateral: coupled roll-spiral damping ratio, with --omega-rs "
+                         "(MIL-F-8785C 3.3.1.4: zeta_RS omega_RS)")
+    vd.add_argument("--omega-rs", type=float, metavar="RAD_S",
+                    help="lateral: coupled roll-spiral frequency, rad/s, with --zeta-rs")
     vd.add_argument("--co-ga", action="store_true",
                     help="lateral: Category A combat (CO) or ground attack (GA) of a Class IV "
                          "airplane: Table VI's zeta_d >= 0.4 row")

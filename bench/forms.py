@@ -387,7 +387,7 @@ FORMS: dict[str, Form] = {f.name: f for f in (
                      np.array([1.0, t[2], t[3]])),
           _from_q_nz, _q_nz_derived),
     _form("p", "roll rate, first order: l_p / (s + 1/t_r_s) e^(-tau_p_s s)",
-          "MIL-STD-1797A 4.5.1.1 (roll mode), 4.5.1.3 (roll time delay)", ("p",),
+          "MIL-STD-1797A 4.5.1.1 (roll mode), 4.5.1.5 (roll time delay)", ("p",),
           ("l_p", "t_r_s", "tau_p_s"), (0,), 1, ("tau_p_s",), (),
           lambda t: ([np.array([t[0]])], np.array([1.0, 1.0 / t[1]])),
           _from_p, lambda t: {}),

@@ -92,7 +92,7 @@ _SCHEMA = {
         Param("plant", dict), Param("input", dict), Param("record", dict, {}),
         Param("noise", dict, {}), Param("identify", dict, {}), Param("truth", dict, {}),
         Param("turbulence", dict, {}), Param("matrix", dict, {}), Param("report", dict, {}),
-        Param("pilot", dict, None)),
+        Param("pilot", dict, None), Param("verdict", dict, {})),
     "input": _params(Param("kind", str, REQUIRED, choices=tuple(INPUT_KINDS)),
                      *INPUT_PARAMS.values()),
     "record": _params(Param("rate_hz", float, 32.0, lo=0, lo_open=True),
@@ -108,6 +108,9 @@ _SCHEMA = {
         Param("values", dict, None)),
     "report": _params(Param("layout", str, "cases", choices=("cases", "table2")),
                       Param("title", str, ""), Param("paper_reference", bool, True)),
+    # a criterion's Level boundaries the bench does not ship (bench.score.user_boundaries)
+    "verdict": _params(Param("boundaries", str, None,
+                             "TOML Level boundaries of a criterion (path relative to this file)")),
 }
 _TRUTH_VALUE_KEYS = ("b1", "b0", "a1", "a0", "tau_s")
 # what str.splitlines breaks at: a key or value the user wrote must not split a problem's line
@@ -333,6 +336,7 @@ class Scenario:
     cases: tuple[Case, ...]
     digest: str
     raw: dict = field(repr=False)
+    verdict: dict = field(default_factory=dict)  # {"boundaries": {"path", "content"}} or {}
 
     @property
     def base_dir(self) -> Path:
@@ -355,6 +359,9 @@ class Scenario:
                     path = (self.base_dir / name).resolve()
                     if path.is_file() and str(path) not in out:
                         out[str(path)] = hashlib.sha256(path.read_bytes()).hexdigest()
+        given = (self.verdict.get("boundaries") or {}).get("path")
+        if given and Path(given).is_file():
+            out[given] = hashlib.sha256(Path(given).read_bytes()).hexdigest()
         return out
 
 
@@ -727,6 +734,8 @@ def loads(text: str, path: Path | str = "<string>") -> Scenario:
     report = raw.get("report", {})
     if isinstance(report, dict):
         problems += _check_table(where, "report", report)
+    verdict, verdict_problems = _verdict_table(where, path.parent, raw.get("verdict", {}))
+    problems += verdict_problems
     if (matrix_problems or integer_problems
             or not all(isinstance(raw.get(t), dict) for t in ("plant", "input"))):
         raise _error(problems)
@@ -761,7 +770,30 @@ def loads(text: str, path: Path | str = "<string>") -> Scenario:
     return Scenario(name=raw["name"], path=path, seed=raw.get("seed", 0),
                     seeds=raw.get("seeds", 100), description=raw.get("description", ""),
                     matrix=matrix, report=_with_defaults("report", report),
-                    cases=tuple(cases), digest=digest, raw=raw)
+                    cases=tuple(cases), digest=digest, raw=raw, verdict=verdict)
+
+
+def _verdict_table(where, base_dir: Path, table) -> tuple[dict, list[str]]:
+    """``[verdict]``: its keys, and the boundaries file read and validated (one problem a line).
+
+    The file's rules are the criterion's own (:mod:`bench.score.user_boundaries`), as the
+    ``[identify]`` keys are the identifier's."""
+    if not isinstance(table, dict):
+        return {}, []
+    problems = _check_table(where, "verdict", table)
+    name = table.get("boundaries")
+    if problems or not name:
+        return {}, problems
+    from bench.score import user_boundaries
+
+    file = (base_dir / name).resolve()
+    try:
+        user_boundaries.load(file)
+    except user_boundaries.BoundariesError as exc:
+        return {}, [f"{where}: verdict.boundaries: {line}" for line in exc.problems]
+    with open(file, "rb") as fh:
+        content = tomllib.load(fh)
+    return {"boundaries": {"path": str(file), "content": content}}, []
 
 
 def load(path) -> Scenario:

@@ -256,9 +256,33 @@ def _fq_verdict(evaluation: list[dict]) -> list[tuple]:
                == ev["truth"]["level"] for ev in judged)
     levels = "; ".join(f"Level {lv} in {len(evs)} of {len(judged)} judged cases"
                        for lv, evs in sorted(truth.items(), key=lambda kv: str(kv[0])))
-    return [spans(strong("Flying qualities (MIL-STD-1797A 4.2.1.2)"),
-                  f": truth LOES {levels}; the median identified LOES has the truth's Level in "
-                  f"{same} of {len(judged)}."), *_pitch_lead(evaluation)]
+    sources = "; ".join(dict.fromkeys(
+        ev["truth"]["source"] for ev in judged if ev["truth"].get("source")))
+    phases = "; ".join(dict.fromkeys(ev["phase"] for ev in judged if ev.get("phase")))
+    return [*_verdict_first_lines(judged),
+            spans(strong("Flying qualities (MIL-STD-1797A 4.2.1.2 with MIL-F-8785C's numbers)"),
+                  f": truth LOES {levels} ({phases}; the Level's numbers from {sources}); the "
+                  f"median identified LOES has the truth's Level in {same} of {len(judged)}."),
+            *_pitch_lead(evaluation)]
+
+
+def _verdict_first_lines(judged: list[dict]) -> list[tuple]:
+    """What the verdict must say before its Level (bench.score.fq.verdict_lines): where the LOES
+    verdict does not apply, the criteria that disagree, boundary cases, the truth's margins;
+    once per distinct line, with the cases it holds for."""
+    seen: dict[str, list[int]] = {}
+    for ev in judged:
+        for line in ev.get("verdict_lines") or []:
+            seen.setdefault(line, []).append(ev["case_index"])
+    out = []
+    for line, cases in seen.items():
+        where = "all judged cases" if len(cases) == len(judged) else (
+            f"case{'s' if len(cases) > 1 else ''} {', '.join(map(str, cases))}")
+        head = ("Not applicable" if line.startswith("LOES verdict not applicable")
+                else "Margin" if " margin " in line
+                else "Boundary case" if line.startswith("boundary case") else "Disagreement")
+        out.append(spans(strong(head), f" ({where}): {line}."))
+    return out
 
 
 def _pitch_lead(evaluation: list[dict]) -> list[tuple]:
@@ -280,20 +304,25 @@ def _fq_notes(evaluation: list[dict]) -> list[str]:
     skipped = [f"case {ev['case_index']}: {ev['skipped']}" for ev in evaluation
                if ev.get("skipped")]
     notes = ["Level per run of the identified LOES under the short-term pitch criteria of "
-             "MIL-STD-1797A 4.2.1.2: damping (MIL-F-8785C Table IV), CAP with the omega_sp "
-             "and n/alpha floors (MIL-F-8785C Figures 1-3) and equivalent time delay "
-             "(0.10 / 0.20 / 0.25 s, MIL-F-8785C 3.5.3). Level 4 is worse than Level 3; an "
+             "MIL-STD-1797A 4.2.1.2 with the numbers of MIL-F-8785C (5 November 1980): damping "
+             "(3.2.2.1.2, Table IV), CAP with the omega_sp and n/alpha floors (3.2.2.1.1, "
+             "Figures 1-3; the floors are readings of drawn lines, with the reading uncertainty "
+             "stated in the margins) and equivalent time delay (0.10 / 0.20 / 0.25 s, 3.5.3, "
+             "Table XIV); omega_sp T_theta2 (MIL-STD-1797A Appendix A, sources disagree) and "
+             "user-supplied boundaries are reported beside the Level (docs/criteria.md). "
+             "Level 4 is worse than Level 3; an "
              "unstable or non-minimum-phase fit (zeta < 0, a0 <= 0, 1/T_theta2 <= 0) counts as "
              "Level 4. Fractions are over all runs: a run without a fit (not converged) is the "
              "separate 'no fit' share, so each row adds up to 100 %; the envelope check "
              "is the MIL-STD-1797A Appendix A allowable mismatch of plant / LOES over the "
              "truth's band. Beside the Levels, the LOES-free cross-checks "
              "(bench/score/bandwidth.py): the pitch-attitude bandwidth and phase delay of "
-             "MIL-STD-1797A 4.2.1.2 from the plant's stored response on the truth's grid "
-             "(values only: its Level boundaries were not found in a checkable form), and "
-             "Gibson's dropback DB/q_ss and q_peak/q_ss of the median identified LOES after a "
-             "step held to steady pitch rate, against his satisfactory region for precision "
-             "tracking (a region, not a Level)."]
+             "MIL-STD-1797A 4.2.1.2 from the plant's stored response on a grid reaching past 2 "
+             "omega_180 (no Level unless a boundaries file with its own source is given: none "
+             "was found in a checkable form), and Gibson's dropback DB/q_ss and q_peak/q_ss "
+             "after a step held to steady pitch rate, against his satisfactory region for "
+             "precision tracking (a region, not a Level; Category A only, elsewhere 'region not "
+             "applicable')."]
     if skipped:
         notes.append("Not judged: " + "; ".join(skipped) + ".")
     return notes

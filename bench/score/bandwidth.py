@@ -55,7 +55,8 @@ import scipy.signal
 
 __all__ = ["NO_BANDWIDTH_LEVEL", "GIBSON_REGION", "GIBSON_CATEGORIES", "gibson_applicability",
            "pitch_bandwidth", "loes_bandwidth",
-           "dropback", "loes_dropback", "gibson_region", "pitch_criteria", "DENSE_GRID_RAD_S"]
+           "dropback", "loes_dropback", "gibson_region", "pitch_criteria", "DENSE_GRID_RAD_S",
+           "PLANT_GRID_HIGH_RAD_S", "plant_grid"]
 
 NO_BANDWIDTH_LEVEL = ("no Level: MIL-STD-1797A Appendix A's bandwidth boundaries were not found "
                       "in a checkable transcription (bench/score/bandwidth.py)")
@@ -68,6 +69,19 @@ GIBSON_CATEGORIES = ("A",)
 # grid on which a known response (a LOES) is evaluated: 0.01-300 rad/s, 3000 log-spaced points
 DENSE_GRID_RAD_S = np.logspace(-2.0, math.log10(300.0), 3000)
 DENSE_GRID_RAD_S.setflags(write=False)
+
+# upper end of a plant's bandwidth grid: omega_180 of a fighter's attitude response lies below
+# ~30 rad/s, so 2 omega_180 (tau_p) is inside it; a plant beyond it reports why (no tau_p)
+PLANT_GRID_HIGH_RAD_S = 100.0
+PLANT_GRID_POINTS = 400
+
+
+def plant_grid(band_rad_s) -> np.ndarray:
+    """The grid a plant's bandwidth is measured on: log-spaced from the band's low end to
+    :data:`PLANT_GRID_HIGH_RAD_S` (beyond the truth's band, which need not reach 2 omega_180)."""
+    low = float(band_rad_s[0])
+    high = max(PLANT_GRID_HIGH_RAD_S, 10.0 * float(band_rad_s[1]))
+    return np.logspace(math.log10(low), math.log10(high), PLANT_GRID_POINTS)
 
 _PHASE_MARGIN_DEG = 45.0
 _GAIN_MARGIN_DB = 6.0

@@ -204,7 +204,8 @@ _REGAN_PR = "C. Regan, PitchRespCrit.m (2006)"
 # Level minimum of omega_sp T_theta2 per category (Regan's lower polygon edges); Category C
 # Level 2's edge rises from 0.7 at zeta 0.4 to 1.1 at zeta 0.25 (kept as that line).
 OMEGA_T_THETA2_MIN: dict[str, dict[int, Value]] = {
-    "A": {1: _printed(1.5, "", (_REGAN_PR, 1.5), ("SIDPAC milstd.m", 1.85)),
+    "A": {1: _printed(1.5, "", (_REGAN_PR, 1.5),
+                      differs="SIDPAC milstd.m: Level 1 minimum 1.85 (the sources disagree)"),
           2: _printed(1.0, "", (_REGAN_PR, 1.0), ("SIDPAC milstd.m", 1.0)),
           3: _printed(0.1, "", (_REGAN_PR, 0.1))},
     "B": {1: _printed(1.0, "", (_REGAN_PR, 1.0)), 2: _printed(0.6, "", (_REGAN_PR, 0.6)),

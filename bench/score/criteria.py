@@ -234,16 +234,17 @@ def margin_lines(levels: Mapping[str, dict], names: tuple[str, ...] | None = Non
             margin = (r.get("margins") or {}).get(key)
             if margin is None:
                 margin = abs(value - f["at"]) * (1 if r["level"] != WORSE_THAN_LEVEL_3 else -1)
-            beyond = f["below"] if value > f["at"] else f["above"]
+            beyond, side = (f["below"], "<") if value > f["at"] else (f["above"], ">")
             unc = f.get("reading_uncertainty")
             drawn = ("" if not f.get("drawn") else
                      ", a reading of a drawn line (uncertainty unknown: one reading)"
                      if unc is None else f", a reading of a drawn line +- {unc:.3g}")
             held = "the others held" if key != "inv_t_theta2_rad_s" else (
                 "as n/alpha = V / (g T_theta2)")
-            out.append(f"{name} Level {r['level']} [{r['source']}]: margin {margin:+.3g} "
-                       f"{f['unit']} in {key} = {value:.4g} ({held}); nearest boundary "
-                       f"{f['boundary']} at {f['at']:.4g}{drawn}; Level {beyond} beyond it")
+            unit = f" {f['unit']}" if f["unit"] else ""
+            out.append(f"{name} Level {r['level']} [{r['source']}]: margin {margin:+.3g}{unit} "
+                       f"in {key} = {value:.4g} ({held}); nearest boundary {f['boundary']} at "
+                       f"{f['at']:.4g}{drawn}; Level {beyond} at {key} {side} {f['at']:.4g}")
     return out
 
 

@@ -243,7 +243,8 @@ def verdict_lines(ev: dict) -> list[str]:
         lines.append(f"Gibson's dropback of the truth LOES is outside his satisfactory region "
                      f"({drop.get('region_reason')}) where the LOES verdict says Level 1")
     lines += [f"boundary case (truth LOES): {c}" for c in truth.get("boundary_cases") or []]
-    lines += [f"truth LOES {line}" for line in crit.margin_lines(truth.get("levels") or {})]
+    lines += [f"truth LOES {line}"
+              for line in crit.margin_lines(truth.get("levels") or {}, names=("cap",))]
     return lines
 
 

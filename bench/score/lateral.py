@@ -2,8 +2,9 @@
 
 The lateral-directional equivalent-system parameters of MIL-STD-1797A (4.5.1 roll response,
 4.6.1 Dutch roll) are judged against the numbers MIL-F-8785C (5 November 1980) prints for them:
-3.3.1.1 Table VI (Dutch roll), 3.3.1.2 Table VII (roll mode), 3.3.1.3 Table VIII (spiral); the
-roll time delay against 3.5.3 (the same 0.10 / 0.20 / 0.25 s as the pitch axis,
+3.3.1.1 Table VI (Dutch roll), 3.3.1.2 Table VII (roll mode), 3.3.1.3 Table VIII (spiral),
+3.3.1.4 (coupled roll-spiral oscillation); the roll time delay (MIL-STD-1797A 4.5.1.5) against
+3.5.3 (the same 0.10 / 0.20 / 0.25 s as the pitch axis,
 :mod:`bench.score.verdict`). Each criterion whose input is given gets a Level, 1, 2, 3 or 4 for
 worse than Level 3; the overall Level is the worst of them. Class and category are required:
 every table is read by both.
@@ -26,6 +27,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
+from bench.score import boundaries as bd
+from bench.score import criteria as crit
 from bench.score.verdict import (
     _TIME_DELAY_MAX_S,
     CLASSES,
@@ -43,10 +46,11 @@ _SMALL_OR_AGILE = ("I", "IV")  # Category A rows "I, IV"
 
 # Criterion keys of ``LateralVerdict.criteria`` (a criterion without its input is left out).
 CRITERIA = ("roll_mode", "roll_time_delay", "dutch_roll_damping", "dutch_roll_frequency",
-            "dutch_roll_zeta_omega", "spiral")
+            "dutch_roll_zeta_omega", "spiral", "roll_spiral")
 # Input names: the LOES names of interface v1 ("LOES forms": t_r_s, tau_p_s, zeta_d,
 # omega_d_rad_s) plus the spiral's time to double and the Dutch roll's |phi/beta|_d.
-INPUTS = ("t_r_s", "tau_p_s", "zeta_d", "omega_d_rad_s", "spiral_t2_s", "phi_beta_ratio")
+INPUTS = ("t_r_s", "tau_p_s", "zeta_d", "omega_d_rad_s", "spiral_t2_s", "phi_beta_ratio",
+          "zeta_rs", "omega_rs_rad_s")
 
 
 # --- Roll mode ---------------------------------------------------------------------------
@@ -102,9 +106,21 @@ _PHI_BETA_SLOPE = {1: 0.014, 2: 0.009, 3: 0.005}
 # 4 s, Category B 20 / 8 / 4 s. A stable spiral (time to double infinite) meets every Level.
 _SPIRAL_T2_MIN_S = {"A": (12.0, 8.0, 4.0), "B": (20.0, 8.0, 4.0), "C": (12.0, 8.0, 4.0)}
 
-# Roll time delay: MIL-STD-1797A 4.5.1.5 (numbering from a secondary transcription, not re-read)
-# with MIL-F-8785C 3.5.3's allowable response delay, shared with the pitch verdict:
+# Roll time delay: MIL-STD-1797A 4.5.1.5 (4.5.1.1 roll mode, 4.5.1.2 spiral, 4.5.1.3 coupled
+# roll-spiral oscillation, 4.5.1.4 roll oscillations, 4.5.1.5 roll time delay) with MIL-F-8785C
+# 3.5.3's allowable response delay, shared with the pitch verdict:
 # bench.score.verdict._TIME_DELAY_MAX_S (0.10 / 0.20 / 0.25 s).
+
+# Coupled roll-spiral oscillation: MIL-F-8785C 3.3.1.4 (MIL-STD-1797A 4.5.1.3), zeta_RS omega_RS
+# at least 0.5 / 0.3 / 0.15 rad/s for Levels 1 / 2 / 3 (bench.score.boundaries.ROLL_SPIRAL_MIN).
+_ROLL_SPIRAL_MIN = {lv: v.value for lv, v in bd.ROLL_SPIRAL_MIN.items()}
+# per criterion: the input its margin is measured in, its unit, and whether its limits are maxima
+_MARGIN_INPUT = {"roll_mode": ("t_r_s", "s", True), "roll_time_delay": ("tau_p_s", "s", True),
+                 "dutch_roll_damping": ("zeta_d", "", False),
+                 "dutch_roll_frequency": ("omega_d_rad_s", "rad/s", False),
+                 "dutch_roll_zeta_omega": ("zeta_d_omega_d_rad_s", "rad/s", False),
+                 "spiral": ("spiral_t2_s", "s", False),
+                 "roll_spiral": ("zeta_rs_omega_rs_rad_s", "rad/s", False)}
 
 REASONS = {
     "unstable_roll_mode": "unstable roll mode (t_r_s <= 0)",
@@ -142,6 +158,7 @@ class LateralVerdict:
     limits: Mapping[str, Mapping[int, float]] = field(hash=False)
     reason: str | None = None
     combat_or_ground_attack: bool = False
+    details: Mapping[str, crit.CriterionResult] = field(default_factory=dict, hash=False)
 
     def to_dict(self) -> dict:
         """The ``verdict --axis lateral --json`` document.
@@ -166,6 +183,12 @@ class LateralVerdict:
             "reason": self.reason,
             "reason_text": REASONS.get(self.reason) if self.reason else None,
             "combat_or_ground_attack": self.combat_or_ground_attack,
+            "source": "; ".join(dict.fromkeys(r.source for r in self.details.values()
+                                              if r.level == self.level)) or None,
+            "margin": min((r.margin for r in self.details.values()
+                           if r.level == self.level and r.margin is not None),
+                          key=abs, default=None),
+            "levels": {k: r.to_dict() for k, r in self.details.items()},
         }
 
 
@@ -210,6 +233,7 @@ def limits(category: str, aircraft_class: str, *, omega_d_rad_s: float | None = 
         "dutch_roll_frequency": {lv: row[2] for lv, row in dutch.items()},
         "dutch_roll_zeta_omega": {lv: row[1] + rise[lv] for lv, row in dutch.items()},
         "spiral": dict(zip((1, 2, 3), _SPIRAL_T2_MIN_S[category], strict=True)),
+        "roll_spiral": dict(_ROLL_SPIRAL_MIN),
     }
 
 
@@ -224,6 +248,8 @@ def lateral_verdict(
     spiral_t2_s: float | None = None,
     phi_beta_ratio: float | None = None,
     combat_or_ground_attack: bool = False,
+    zeta_rs: float | None = None,
+    omega_rs_rad_s: float | None = None,
 ) -> LateralVerdict:
     """Judge a lateral-directional LOES against MIL-F-8785C 3.3.1 / 3.5.3 (MIL-STD-1797A 4.5, 4.6).
 
@@ -246,6 +272,9 @@ def lateral_verdict(
         |phi/beta|_d of the Dutch roll, >= 0 (raises the zeta_d omega_d minimum above 20).
     combat_or_ground_attack : bool
         Category A CO / GA flight phase of a Class IV airplane (Table VI's first row).
+    zeta_rs, omega_rs_rad_s : float, optional
+        Damping and frequency of a coupled roll-spiral oscillation (MIL-F-8785C 3.3.1.4), given
+        together: judged on zeta_RS omega_RS.
 
     Returns
     -------
@@ -265,7 +294,8 @@ def lateral_verdict(
     """
     category = _checked_category(category)
     aircraft_class = _checked_lateral_class(aircraft_class)
-    inputs = _checked_inputs(t_r_s, tau_p_s, zeta_d, omega_d_rad_s, spiral_t2_s, phi_beta_ratio)
+    inputs = _checked_inputs(t_r_s, tau_p_s, zeta_d, omega_d_rad_s, spiral_t2_s, phi_beta_ratio,
+                             zeta_rs, omega_rs_rad_s)
     table = limits(category, aircraft_class, omega_d_rad_s=inputs.get("omega_d_rad_s"),
                    phi_beta_ratio=inputs.get("phi_beta_ratio"),
                    combat_or_ground_attack=bool(combat_or_ground_attack))
@@ -288,6 +318,17 @@ def lateral_verdict(
         criteria["dutch_roll_zeta_omega"] = _at_least(product, table["dutch_roll_zeta_omega"])
     if "spiral_t2_s" in inputs:
         criteria["spiral"] = _at_least(inputs["spiral_t2_s"], table["spiral"])
+    values = {"t_r_s": inputs.get("t_r_s"), "tau_p_s": inputs.get("tau_p_s"),
+              "zeta_d": inputs.get("zeta_d"), "omega_d_rad_s": inputs.get("omega_d_rad_s"),
+              "spiral_t2_s": inputs.get("spiral_t2_s")}
+    if "zeta_d" in inputs:
+        values["zeta_d_omega_d_rad_s"] = inputs["zeta_d"] * inputs["omega_d_rad_s"]
+    if "zeta_rs" in inputs:
+        values["zeta_rs_omega_rs_rad_s"] = inputs["zeta_rs"] * inputs["omega_rs_rad_s"]
+        criteria["roll_spiral"] = _at_least(values["zeta_rs_omega_rs_rad_s"],
+                                            table["roll_spiral"])
+    details = {name: _detail(name, level, values, table[name])
+               for name, level in criteria.items()}
     return LateralVerdict(
         category=category,
         aircraft_class=aircraft_class,
@@ -297,7 +338,23 @@ def lateral_verdict(
         limits=MappingProxyType({k: MappingProxyType(table[k]) for k in criteria}),
         reason=reason,
         combat_or_ground_attack=bool(combat_or_ground_attack),
+        details=MappingProxyType(details),
     )
+
+
+def _detail(name: str, level: int, values: dict, limits_: Mapping[int, float]
+            ) -> crit.CriterionResult:
+    """The criterion's Level with its source and margin (:func:`bench.score.criteria.scan`)."""
+    key, unit, maxima = _MARGIN_INPUT[name]
+    value = values.get(key)
+    level_of = ((lambda x: _at_most(x, limits_)) if maxima else (lambda x: _at_least(x, limits_)))
+    cands = [(lim, f"{name} {'max' if maxima else 'min'} Level {lv}", 0.0, False)
+             for lv, lim in limits_.items()]
+    margin, flips = (crit.scan(key, value, unit, level_of, cands)
+                     if value is not None and math.isfinite(value) else (None, []))
+    return crit.CriterionResult(name, level, bd.LATERAL_SOURCES[name].text(), margin, key, unit,
+                                {key: margin}, tuple(flips), None, True, {key: value},
+                                note=bd.LATERAL_SOURCES[name].note)
 
 
 def _at_most(value: float, maxima: Mapping[int, float]) -> int:
@@ -319,14 +376,17 @@ def _checked_lateral_class(aircraft_class) -> str:
     return aircraft_class
 
 
-def _checked_inputs(t_r_s, tau_p_s, zeta_d, omega_d_rad_s, spiral_t2_s, phi_beta_ratio
-                    ) -> dict[str, float]:
+def _checked_inputs(t_r_s, tau_p_s, zeta_d, omega_d_rad_s, spiral_t2_s, phi_beta_ratio,
+                    zeta_rs=None, omega_rs_rad_s=None) -> dict[str, float]:
     given = {"t_r_s": t_r_s, "tau_p_s": tau_p_s, "zeta_d": zeta_d,
-             "omega_d_rad_s": omega_d_rad_s, "spiral_t2_s": spiral_t2_s}
+             "omega_d_rad_s": omega_d_rad_s, "spiral_t2_s": spiral_t2_s, "zeta_rs": zeta_rs}
+    if (zeta_rs is None) != (omega_rs_rad_s is None):
+        raise VerdictInputError("zeta_rs and omega_rs_rad_s must be given together (the coupled "
+                                "roll-spiral oscillation is judged on their product), got one")
     if all(v is None for v in given.values()):
         raise VerdictInputError(
             "a lateral verdict needs at least one of t_r_s, tau_p_s, zeta_d with "
-            "omega_d_rad_s, spiral_t2_s, got none")
+            "omega_d_rad_s, spiral_t2_s, zeta_rs with omega_rs_rad_s, got none")
     if (zeta_d is None) != (omega_d_rad_s is None):
         missing = "omega_d_rad_s" if omega_d_rad_s is None else "zeta_d"
         raise VerdictInputError(f"{missing} must be given with "
@@ -353,6 +413,10 @@ def _checked_inputs(t_r_s, tau_p_s, zeta_d, omega_d_rad_s, spiral_t2_s, phi_beta
         else:
             out["spiral_t2_s"] = _checked_number("spiral_t2_s", spiral_t2_s, minimum=0.0,
                                                  strict=True)
+    if zeta_rs is not None:
+        out["zeta_rs"] = _checked_number("zeta_rs", zeta_rs, minimum=-math.inf, strict=True)
+        out["omega_rs_rad_s"] = _checked_number("omega_rs_rad_s", omega_rs_rad_s, minimum=0.0,
+                                                strict=True)
     if phi_beta_ratio is not None:
         out["phi_beta_ratio"] = _checked_number("phi_beta_ratio", phi_beta_ratio, minimum=0.0,
                                                 strict=False)

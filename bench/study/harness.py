@@ -307,6 +307,7 @@ def open_store(sc, out_dir: Path, resume: bool, fresh: bool) -> Store:
                     "files": sc.file_digests(),
                     "scenario_path": str(sc.path), "scenario_digest": sc.digest,
                     "seed": sc.seed, "report": sc.report, "description": sc.description,
+                    "verdict": sc.verdict,
                     "provenance": provenance()})
     return store
 
@@ -335,6 +336,10 @@ def run_study(sc, seeds: int, store: Store, workers: int = 1, progress=None,
             "omega_rad_s": prep.truth_omega,
             **_by_output(case, "re", prep.truth_response.real),
             **_by_output(case, "im", prep.truth_response.imag)})
+        if prep.bandwidth_omega is not None:
+            store.put_arrays(f"plant_bandwidth/{case.index}", {
+                "omega_rad_s": prep.bandwidth_omega, "re": prep.bandwidth_response.real,
+                "im": prep.bandwidth_response.imag})
     todo = {c.index: [k for k in range(seeds) if (c.index, k) not in done] for c in sc.cases}
     todo = {c: ks for c, ks in todo.items() if ks}
     total = sum(len(ks) for ks in todo.values())

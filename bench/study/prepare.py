@@ -29,6 +29,7 @@ from bench.inputs import make_input
 from bench.noise import noise_std
 from bench.pilot import closed_loop, resolve_gain
 from bench.record import Record
+from bench.score.bandwidth import plant_grid
 from bench.score.crlb import crlb_bands
 from bench.score.truth import (
     complex_ls_truth,
@@ -62,6 +63,10 @@ class Prepared:
     crlb_band: dict  # the same, from the record's DFT bins inside the identifier's band only
     base_dir: Path | None = None  # the scenario's folder: where a worker builds the plant from
     pilot: object = None  # bench.pilot.Pilot with its gain resolved, None when open loop
+    # the plant's response on the bandwidth grid (bench.score.bandwidth.plant_grid, reaching
+    # past 2 omega_180), q form only; the truth's own grid and band are not changed by it
+    bandwidth_omega: np.ndarray | None = None
+    bandwidth_response: np.ndarray | None = None
 
 
 class _Cache:
@@ -128,9 +133,11 @@ def prepare(case: scenario_mod.Case, base_dir: Path) -> Prepared:
     if clean.hold == "zoh" and case.calm and pilot is None and form == DEFAULT_FORM:
         bound, band_bound = crlb_bands(truth_cls.theta, t, clean.inputs, sigma,
                                        [None, case.settings.band_rad_s])
+    w_bw = plant_grid(truth_spec["band_rad_s"]) if form == DEFAULT_FORM else None
     return Prepared(case, plant, t, clean, truth, truth_cls, w_truth,
                     np.asarray(plant.frequency_response(w_truth)), bound, band_bound,
-                    Path(base_dir), pilot)
+                    Path(base_dir), pilot, w_bw,
+                    None if w_bw is None else np.asarray(plant.frequency_response(w_bw)))
 
 
 def _pilot(case, plant, time_s, excitation):
