@@ -12,9 +12,10 @@ applies are those MIL-F-8785C (5 November 1980) prints, and each Level is labell
 paragraph, table or figure. Where MIL-STD-1797A (as transcribed by C. Regan's MIL-STD-1797A
 MATLAB criteria, 2006) differs, ``mil_std_1797a`` says how.
 
-Reading uncertainty of a drawn value: half the spread of the independent readings, and at least
-the stated resolution (0.01) of the page-image reading in tFqRulesR2.m; a drawn value with a
-single reading has ``reading_uncertainty`` None (unknown, reported as such).
+Reading uncertainty of a drawn value: the largest distance from the value used to an independent
+reading of the same line, and at least the stated resolution (0.01) of the page-image reading in
+tFqRulesR2.m; a drawn value with a single reading has ``reading_uncertainty`` None (unknown,
+reported as such).
 """
 
 from __future__ import annotations
@@ -99,8 +100,8 @@ def _printed(value: float, unit: str, *readings: tuple[str, float], differs: str
 def _drawn(value: float, unit: str, *readings: tuple[str, float]) -> Value:
     if len(readings) < 2:
         return Value(value, unit, drawn=True, reading_uncertainty=None, readings=tuple(readings))
-    spread = max(r for _, r in readings) - min(r for _, r in readings)
-    return Value(value, unit, drawn=True, reading_uncertainty=max(0.01, spread / 2.0),
+    spread = max(abs(value - r) for _, r in readings)
+    return Value(value, unit, drawn=True, reading_uncertainty=max(0.01, spread),
                  readings=tuple(readings))
 
 
