@@ -322,33 +322,9 @@ def _identify_warnings(doc, settings) -> list[str]:
 
 
 def _interval_warnings(doc, v) -> list[str]:
-    """A quantity whose 95 % interval (+- 1.96 standard errors) reaches another level."""
-    from bench.score import verdict
-    from bench.score.stats import STAT_KEYS
+    from bench.score.compose import interval_warnings
 
-    est, se, inputs = doc["estimate"], doc["std_error"], v["inputs"]
-    judged = [k for k in STAT_KEYS if k != "inv_t_theta2_rad_s"]  # n/alpha is held as given
-    out = []
-    for key in judged:
-        e = se.get(key)
-        if e is None or not math.isfinite(e):
-            continue
-        levels = set()
-        for end in (est[key] - 1.96 * e, est[key] + 1.96 * e):
-            vals = {**{k: inputs[k] for k in judged}, key: end}
-            try:
-                levels.add(verdict.verdict(vals["zeta"], vals["omega_rad_s"], vals["tau_s"],
-                                           inputs["n_alpha_g_per_rad"], v["category"],
-                                           inv_t_theta2_rad_s=inputs.get("inv_t_theta2_rad_s")
-                                           ).level)
-            except verdict.VerdictInputError:
-                continue
-        if levels - {v["level"]}:
-            out.append(f"the 95 % interval of {key} ({est[key] - 1.96 * e:.4g} .. "
-                       f"{est[key] + 1.96 * e:.4g}) reaches Level "
-                       f"{', '.join(map(str, sorted(levels | {v['level']})))}: the level is "
-                       "not certain")
-    return out
+    return interval_warnings(doc["estimate"], doc["std_error"], v)
 
 
 def _print_estimate(doc):

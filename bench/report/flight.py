@@ -263,7 +263,13 @@ def _markdown(doc: dict) -> str:
                   f"({', '.join(f'{k} Level {lv}' for k, lv in v['criteria'].items())}); "
                   f"n/alpha {v['inputs']['n_alpha_g_per_rad']:.4g} g/rad "
                   f"({doc.get('n_alpha_source', 'given')}). Criteria and their sources: "
-                  "`bench/score/verdict.py`."]
+                  "`bench/score/boundaries.py`, docs/criteria.md."]
+        lines += [f"- {c}" for c in v.get("conflicts") or []]
+        lines += [f"- Boundary case: {c}" for c in v.get("boundary_cases") or []]
+        lines += [f"- {name} Level {r['level']}: {r['source']}"
+                  + ("" if r.get("margin") is None else
+                     f", margin {r['margin']:+.3g} {r['margin_unit']} in {r['margin_input']}")
+                  for name, r in (v.get("levels") or {}).items()]
     lines += ["", *pitch_criteria_lines(doc.get("pitch_criteria"))]
     lines += ["", "## Plots", "",
               "![input, output" + (", LOES, residual" if fit.get("time_fit_percent") is not None

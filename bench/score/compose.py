@@ -21,7 +21,7 @@ from bench.score.level_uncertainty import level_probabilities
 from bench.score.n_alpha import n_alpha as n_alpha_of
 
 __all__ = ["pitch_verdict", "level_uncertainty", "loes_pitch_criteria", "bandwidth_inputs",
-           "cap_limits_text", "verdict_lines"]
+           "cap_limits_text", "verdict_lines", "interval_warnings"]
 
 
 def bandwidth_inputs(pitch_criteria: dict | None) -> dict:
@@ -76,6 +76,39 @@ def level_uncertainty(theta, cov, v: verdict_mod.Verdict, airspeed, per_draw: bo
     return result
 
 
+def interval_warnings(estimate: dict, std_error: dict, v: dict) -> list[str]:
+    """A quantity whose 95 % interval (+- 1.96 standard errors) reaches another Level, each
+    end judged with the others at the estimate (n/alpha held as given).
+
+    ``v`` is the verdict document (``Verdict.to_dict()``) of ``estimate``.
+    """
+    from bench.score.stats import STAT_KEYS
+
+    inputs = v["inputs"]
+    judged = [k for k in STAT_KEYS if k != "inv_t_theta2_rad_s"]
+    out = []
+    for key in judged:
+        e = std_error.get(key)
+        if e is None or not math.isfinite(e):
+            continue
+        levels = set()
+        for end in (estimate[key] - 1.96 * e, estimate[key] + 1.96 * e):
+            vals = {**{k: inputs[k] for k in judged}, key: end}
+            try:
+                levels.add(verdict_mod.verdict(
+                    vals["zeta"], vals["omega_rad_s"], vals["tau_s"], inputs["n_alpha_g_per_rad"],
+                    v["category"], inv_t_theta2_rad_s=inputs.get("inv_t_theta2_rad_s"),
+                    aircraft_class=v.get("class"), detail=False).level)
+            except verdict_mod.VerdictInputError:
+                continue
+        if levels - {v["level"]}:
+            out.append(f"the 95 % interval of {key} ({estimate[key] - 1.96 * e:.4g} .. "
+                       f"{estimate[key] + 1.96 * e:.4g}) reaches Level "
+                       f"{', '.join(map(str, sorted(levels | {v['level']})))}: the level is "
+                       "not certain")
+    return out
+
+
 def cap_limits_text(category: str, aircraft_class: str | None = None) -> str:
     """The CAP limits of each Level of a category (and class), with their figure."""
     table = "C-large" if category == "C" and aircraft_class in ("II-L", "III") else category
@@ -108,8 +141,9 @@ def verdict_lines(doc: dict) -> list[str]:
             unc = f["reading_uncertainty"]
             u = ("" if not f["drawn"] else " (a drawn line, reading +- unknown)" if unc is None
                  else f" (a drawn line, reading +- {unc:.3g})")
+            unit = f" {f['unit']}" if f["unit"] else ""
             lines.append(f"      Level {f['below']} below / {f['above']} above "
-                         f"{f['input']} = {f['at']:.4g} {f['unit']}: {f['boundary']}{u}")
+                         f"{f['input']} = {f['at']:.4g}{unit}: {f['boundary']}{u}")
         if r.get("reason"):
             lines.append(f"      {r['reason']}")
     return lines
