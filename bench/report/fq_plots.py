@@ -185,7 +185,8 @@ def cap_zeta_plot(store, out_dir, evaluation: list[dict] | None = None) -> list[
         ax.set_title(f"{title}{off_note}\n{note}", fontsize=8)
         ax.legend(fontsize=7, loc="upper right")
         ax.grid(True, which="both", alpha=0.2)
-    fig.suptitle("CAP vs damping, MIL-STD-1797A 4.2.1.2 (filled: run at Level 1 overall)")
+    fig.suptitle("CAP vs damping: MIL-F-8785C 3.2.2.1.2 Table IV, 3.2.2.1.1 Figures 1-3 "
+                 "(filled: run at Level 1 overall)")
     return save_figure(fig, out_dir, "fq_cap_zeta")
 
 
@@ -230,7 +231,7 @@ def tau_plot(store, out_dir, evaluation: list[dict] | None = None) -> list[Path]
         ax.set_title(title, fontsize=9)
         ax.legend(fontsize=7, loc="upper left", ncol=2)
         ax.grid(True, axis="y", alpha=0.3)
-    fig.suptitle("Equivalent time delay per run (MIL-STD-1797A 4.2.1.2)")
+    fig.suptitle("Equivalent time delay per run (MIL-F-8785C 3.5.3, Table XIV)")
     return save_figure(fig, out_dir, "fq_tau")
 
 
@@ -351,7 +352,8 @@ def level_fraction_plot(store, out_dir, evaluation: list[dict] | None = None) ->
                 ax.set_ylabel("fraction of all runs")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, fontsize=8, loc="outside lower center", ncol=5)
-    fig.suptitle("MIL-STD-1797A 4.2.1.2 Level of the identified LOES, fraction of runs")
+    fig.suptitle("Level of the identified LOES (MIL-F-8785C Table IV, Figures 1-3, 3.5.3), "
+                 "fraction of runs")
     return save_figure(fig, out_dir, "fq_levels")
 
 
