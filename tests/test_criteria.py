@@ -434,3 +434,21 @@ def _bench(args, path: list[Path], cwd: Path):
            "MPLBACKEND": "Agg"}
     return subprocess.run([sys.executable, "-m", "bench", *map(str, args)], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=600)
+
+
+def test_an_installed_criterion_without_a_source_stops_the_verdict_in_one_line(tmp_path):
+    folder = tmp_path / "site"
+    folder.mkdir()
+    (folder / "loes_nosource.py").write_text(PLUGIN.replace(
+        'source = "TEST CRITERION, not a standard: tests/test_criteria.py PLUGIN"',
+        'source = ""'))
+    info = folder / "loes_nosource-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: loes-nosource\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[loes_bench.criteria]\n"
+                                           "demo_quick = loes_nosource:QUICK\n")
+    proc = _bench(["verdict", "--zeta", 0.7, "--omega", 2.0, "--tau", 0.05, "--n-alpha", 4,
+                   "--category", "A"], [folder], tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "criterion 'demo_quick': source must name" in lines[0]
