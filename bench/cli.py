@@ -738,10 +738,13 @@ def cmd_verdict(args) -> int:
         print(f"  ({doc['level_uncertainty']['covariance']})")
     if args.json != "-":
         cls = f", Class {doc['class']}" if doc["class"] else ""
-        print(f"category {doc['category']}{cls}: Level {doc['level']} overall ({doc['phase']})")
+        lines = compose.verdict_lines(doc)  # disagreements and boundary cases first
+        first = [line for line in lines if not line.startswith(" ")]
+        print("\n".join([*first, f"category {doc['category']}{cls}: Level {doc['level']} "
+                                  f"overall ({doc['phase']})"]))
         if doc["reason"]:
             print(f"  worse than Level 3: {doc['reason_text']} {doc['reason_value']}")
-        for line in compose.verdict_lines(doc):
+        for line in lines[len(first):]:
             print(line)
         if doc["altitude_note_applied"]:
             print("  Table IV altitude note applied: Level 3 damping minimum "
