@@ -214,18 +214,14 @@ def _identify_one(args, settings, record, channels, report) -> dict:
                                       f"({doc['reason']})")
         n_alpha, source = args.n_alpha, "--n-alpha"
         if n_alpha is None and channels:
-            from bench.study.harness import measured_n_alpha
+            from bench.score.n_alpha import record_n_alpha
 
-            alpha = record.channels["alpha"] * (math.pi / 180 if args.alpha_unit == "deg"
-                                                else 1.0)
-            n_alpha = measured_n_alpha({"nz": record.channels["nz"], "alpha": alpha},
-                                       {"nz": "nz", "alpha": "alpha"})
-            if n_alpha is None:
+            measured = record_n_alpha(record.channels["nz"], record.channels["alpha"],
+                                      args.alpha_unit, args.nz, args.alpha)
+            if measured is None:
                 raise DataError(f"{args.data}: columns {args.nz!r} on {args.alpha!r}: no "
                                 "positive slope, so no n/alpha from the record")
-            source = (f"measured: least-squares slope of {args.nz!r} on {args.alpha!r} "
-                      f"({args.alpha_unit}) over the record, a transient (not MIL-F-8785C "
-                      "6.2's steady state at constant speed)")
+            n_alpha, source = measured.value, measured.detail
         elif n_alpha is None and args.airspeed is not None:
             from bench.score.n_alpha import AIRSPEED_CAVEAT
 

@@ -274,15 +274,21 @@ def _verdict_first_lines(judged: list[dict]) -> list[tuple]:
     for ev in judged:
         for line in ev.get("verdict_lines") or []:
             seen.setdefault(line, []).append(ev["case_index"])
+    order = {"Not applicable": 0, "Disagreement": 1, "Boundary case": 2, "Margin": 3}
     out = []
-    for line, cases in seen.items():
+    for line, cases in sorted(seen.items(), key=lambda kv: order[_line_head(kv[0])]):
         where = "all judged cases" if len(cases) == len(judged) else (
             f"case{'s' if len(cases) > 1 else ''} {', '.join(map(str, cases))}")
-        head = ("Not applicable" if line.startswith("LOES verdict not applicable")
-                else "Margin" if " margin " in line
-                else "Boundary case" if line.startswith("boundary case") else "Disagreement")
-        out.append(spans(strong(head), f" ({where}): {line}."))
+        out.append(spans(strong(_line_head(line)), f" ({where}): {line}."))
     return out
+
+
+def _line_head(line: str) -> str:
+    if line.startswith("LOES verdict not applicable"):
+        return "Not applicable"
+    if line.startswith("boundary case"):
+        return "Boundary case"
+    return "Margin" if " margin " in line else "Disagreement"
 
 
 def _pitch_lead(evaluation: list[dict]) -> list[tuple]:

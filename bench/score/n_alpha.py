@@ -32,7 +32,7 @@ import numpy as np
 from bench.score.verdict import n_alpha_from_airspeed
 
 __all__ = ["SOURCES", "AIRSPEED_CAVEAT", "NAlpha", "n_alpha", "plant_n_alpha",
-           "reference_n_alpha", "flight_condition_doc"]
+           "reference_n_alpha", "flight_condition_doc", "slope_n_alpha", "record_n_alpha"]
 
 SOURCES = ("flight_condition", "plant steady state", "airspeed")
 AIRSPEED_CAVEAT = ("V / (g T_theta2) from the LOES's own 1/T_theta2 (short-period "
@@ -185,6 +185,33 @@ def flight_condition_doc(plant) -> dict | None:
         if steady is not None:
             doc.update(steady.to_dict())
     return doc
+
+
+def slope_n_alpha(nz, alpha_rad) -> float | None:
+    """n/alpha (g/rad) as the least-squares slope of the nz perturbation on the alpha
+    perturbation (from their first samples); None when alpha does not move or the slope is not
+    positive (MIL-STD-1797A 4.2.1.2 allows n/alpha from measured nz and alpha)."""
+    nz = np.asarray(nz, dtype=float)
+    alpha = np.asarray(alpha_rad, dtype=float)
+    d_nz, d_alpha = nz - nz[0], alpha - alpha[0]
+    denom = float(d_alpha @ d_alpha)
+    if denom <= 0:
+        return None
+    slope = float(d_alpha @ d_nz) / denom
+    return slope if slope > 0 else None
+
+
+def record_n_alpha(nz, alpha, alpha_unit: str, nz_name: str, alpha_name: str) -> NAlpha | None:
+    """:func:`slope_n_alpha` of a record's columns (``alpha_unit`` "rad" or "deg"), with the
+    caveat that it is a transient, not MIL-F-8785C 6.2's steady state; None without a slope."""
+    scale = math.pi / 180 if alpha_unit == "deg" else 1.0
+    value = slope_n_alpha(nz, np.asarray(alpha, dtype=float) * scale)
+    if value is None:
+        return None
+    return NAlpha(value, "measured",
+                  f"measured: least-squares slope of {nz_name!r} on {alpha_name!r} "
+                  f"({alpha_unit}) over the record, a transient (not MIL-F-8785C 6.2's steady "
+                  "state at constant speed)")
 
 
 def _plant_key(plant):

@@ -38,7 +38,7 @@ from bench.identify import reference
 from bench.noise import Sensor, measure, measure_record, run_rng
 from bench.pilot import closed_loop
 from bench.record import Record
-from bench.score.n_alpha import flight_condition_doc
+from bench.score.n_alpha import flight_condition_doc, slope_n_alpha
 from bench.study.prepare import NO_CRLB_IN_TURBULENCE, Prepared, plant_for, prepare_all
 from bench.study.results import provenance
 from bench.study.store import SCHEMA_VERSION, STORE_NAME, Store, StoreError
@@ -233,13 +233,9 @@ def measured_n_alpha(channels: dict, names: dict | None = None) -> float | None:
     for named in candidates:
         nz_name, alpha_name = named.get("nz"), named.get("alpha")
         if nz_name in channels and alpha_name in channels:
-            nz = np.asarray(channels[nz_name], dtype=float)
-            alpha = np.asarray(channels[alpha_name], dtype=float)
-            d_nz, d_alpha = nz - nz[0], alpha - alpha[0]
-            denom = float(d_alpha @ d_alpha)
-            if denom > 0:
-                slope = float(d_alpha @ d_nz) / denom
-                return slope if slope > 0 else None
+            nz, alpha = channels[nz_name], channels[alpha_name]
+            if float(np.ptp(np.asarray(alpha, dtype=float))) > 0:
+                return slope_n_alpha(nz, alpha)
     return None
 
 
