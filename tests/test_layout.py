@@ -56,6 +56,8 @@ BACK_IMPORTS = {
         "[pilot] is validated against the pilot's declared keys",
     ("bench.scenario", "bench.identify.reference"):
         "[identify] reference is declared by the excitation-referenced identification",
+    ("bench.scenario", "bench.score.user_boundaries"):
+        "[verdict] boundaries is validated by the boundaries file's own rules",
 }
 
 # The executor (process pool, Dask) runs studies; statistics, results and reports come from
