@@ -36,6 +36,7 @@ summed over the form's outputs, the simultaneous fit's cost (1797A App. A).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -43,13 +44,42 @@ import numpy as np
 
 from bench import loes
 
-__all__ = ["Form", "FORMS", "DEFAULT_FORM", "NAMES", "get", "form_problem", "equation_error",
-           "TRUTH_CRITERION"]
+__all__ = ["Form", "Quantity", "FORMS", "DEFAULT_FORM", "NAMES", "QUANTITIES", "get", "of",
+           "form_problem", "equation_error", "TRUTH_CRITERION"]
 
 DEFAULT_FORM = "q"
 TRUTH_CRITERION = "mil-std-1797a"
 _INF = np.inf
 _CS_STEP = 1e-30  # complex-step derivative: exact to rounding for a polynomial map
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """One quantity a form scores: what statistics, the gate, reports, ``tune`` and ``export``
+    loop over (CONTRACT "Scored quantities per form").
+
+    ``name`` is its result key (a parameter or a derived quantity of the form); its truth is the
+    truth LOES's value of the same key (``bench.score.truth``); ``crlb`` says whether
+    ``bench.score.crlb`` bounds it; ``criteria`` names the flying-qualities criteria that read
+    it; ``headline`` marks the quantities of the form's summary tables and ``tune``'s objective
+    (the q form's: the seed paper's Table 2 zeta, omega, tau).
+    """
+
+    name: str          # "omega_rad_s"
+    short: str         # "omega"
+    unit: str          # unit of the stored value ("" for none)
+    shown_unit: str    # unit a table shows it in
+    scale: float       # stored value x scale = shown value
+    digits: int        # decimals a table shows
+    derived: str       # how it follows from the parameters, in words
+    crlb: bool = False
+    criteria: tuple[str, ...] = ()
+    headline: bool = True
+
+    @property
+    def label(self) -> str:
+        """``"omega (rad/s)"``: the short name with the shown unit."""
+        return f"{self.short} ({self.shown_unit})" if self.shown_unit else self.short
 
 
 @dataclass(frozen=True)
@@ -72,6 +102,8 @@ class Form:
         The delay parameter of each output.
     derived_names : tuple of str
         Names of :meth:`derived`.
+    scored : tuple of Quantity
+        What a study of the form scores, in report order (:class:`Quantity`).
     """
 
     name: str
@@ -88,7 +120,32 @@ class Form:
     _polys: Callable
     _from_coeffs: Callable
     _derived: Callable
+    scored: tuple[Quantity, ...] = ()
     truth_criterion: str = TRUTH_CRITERION
+    _derived_std: Callable | None = None  # analytic propagation where the form has one
+    _residuals: Callable | None = None    # the single-output J residuals where a module owns them
+
+    @property
+    def scored_names(self) -> tuple[str, ...]:
+        """Result keys of :attr:`scored`, in order."""
+        return tuple(q.name for q in self.scored)
+
+    @property
+    def has_crlb(self) -> bool:
+        """Whether the bench bounds the form's quantities (``bench.score.crlb``, the q form's)."""
+        return any(q.crlb for q in self.scored)
+
+    @property
+    def headline_names(self) -> tuple[str, ...]:
+        """Result keys of the headline quantities (:attr:`Quantity.headline`)."""
+        return tuple(q.name for q in self.scored if q.headline)
+
+    def quantity(self, name: str) -> Quantity:
+        """The scored quantity ``name`` (``KeyError`` if the form does not score it)."""
+        for q in self.scored:
+            if q.name == name:
+                return q
+        raise KeyError(f"form {self.name!r} scores {', '.join(self.scored_names)}, not {name!r}")
 
     @property
     def n_outputs(self) -> int:
@@ -189,8 +246,10 @@ class Form:
         return out
 
     def derived_std(self, theta, cov) -> dict[str, float]:
-        """Standard errors of :meth:`derived` by first-order propagation of ``cov`` (central
-        differences of the derived map)."""
+        """Standard errors of :meth:`derived` by first-order propagation of ``cov`` (the form's
+        analytic gradients where it has them, else central differences of the derived map)."""
+        if self._derived_std is not None:
+            return self._derived_std(theta, cov)
         theta = np.asarray(theta, dtype=float)
         cov = np.asarray(cov, dtype=float)
         base = self.derived(theta)
@@ -209,6 +268,8 @@ class Form:
     def mil_std_residuals(self, theta, omega_rad_s, h) -> np.ndarray:
         """Residuals whose squared sum is the form's ``J``: each output's MIL-STD-1797A
         residuals (``bench.loes``'s definition), concatenated."""
+        if self._residuals is not None:
+            return self._residuals(theta, omega_rad_s, h)
         g = self.response(theta, omega_rad_s)
         h = np.atleast_2d(h)
         scale = np.sqrt(20.0 / len(omega_rad_s))
@@ -355,13 +416,62 @@ _BOUNDS = {
 }
 
 
+def _q(name, short, unit, derived, shown_unit=None, scale=1.0, digits=3, **kw) -> Quantity:
+    return Quantity(name, short, unit, unit if shown_unit is None else shown_unit, scale, digits,
+                    derived, **kw)
+
+
+_PITCH_CRITERIA = ("mil-std-1797a 4.2.1.1 (damping)", "mil-std-1797a 4.2.1.2 (CAP)")
+_DELAY_CRITERION = ("mil-std-1797a 4.2.1.3 (time delay)",)
+_ROLL_CRITERIA = ("mil-f-8785c 3.3.1.2 table VII (roll mode)",)
+_DUTCH_CRITERIA = ("mil-f-8785c 3.3.1.1 table VI (Dutch roll)",)
+# every quantity any form scores, by result key: one definition, the forms pick theirs
+QUANTITIES: dict[str, Quantity] = {q.name: q for q in (
+    _q("zeta", "zeta", "", "a1 / (2 sqrt(a0))", crlb=True, criteria=_PITCH_CRITERIA),
+    _q("omega_rad_s", "omega", "rad/s", "sqrt(a0)", crlb=True, criteria=_PITCH_CRITERIA),
+    _q("tau_s", "tau", "s", "parameter", "ms", 1e3, 1, crlb=True, criteria=_DELAY_CRITERION),
+    _q("inv_t_theta2_rad_s", "1/T_theta2", "rad/s", "b0 / b1", crlb=True,
+       criteria=("mil-std-1797a 4.2.1.2 (CAP through n/alpha)",), headline=False),
+    _q("tau_n_s", "tau_n", "s", "parameter", "ms", 1e3, 1),
+    _q("k_n", "k_n", "", "parameter", digits=4),
+    _q("n_alpha_per_rad", "n/alpha", "1/rad", "k_n / b1", digits=2,
+       criteria=("mil-std-1797a 4.2.1.2 (CAP)",)),
+    _q("l_p", "L_p", "1/s", "parameter (roll gain)", digits=3),
+    _q("t_r_s", "T_R", "s", "parameter (roll-mode time constant)", digits=3,
+       criteria=_ROLL_CRITERIA),
+    _q("tau_p_s", "tau_p", "s", "parameter", "ms", 1e3, 1,
+       criteria=("mil-f-8785c 3.5.3 (roll time delay)",)),
+    _q("zeta_d", "zeta_d", "", "parameter", criteria=_DUTCH_CRITERIA),
+    _q("omega_d_rad_s", "omega_d", "rad/s", "parameter", criteria=_DUTCH_CRITERIA),
+    _q("zeta_d_omega_d_rad_s", "zeta_d omega_d", "rad/s", "zeta_d x omega_d",
+       criteria=_DUTCH_CRITERIA),
+    _q("tau_beta_s", "tau_beta", "s", "parameter", "ms", 1e3, 1),
+)}
+# what a study of each form scores, in report order (CONTRACT "Scored quantities per form"): the
+# q form's first three are the seed paper's Table 2
+_SCORED = {
+    "q": ("zeta", "omega_rad_s", "tau_s", "inv_t_theta2_rad_s"),
+    "nz": ("zeta", "omega_rad_s", "tau_n_s", "k_n"),
+    "q+nz": ("zeta", "omega_rad_s", "tau_s", "inv_t_theta2_rad_s", "n_alpha_per_rad",
+             "tau_n_s"),
+    "p": ("l_p", "t_r_s", "tau_p_s"),
+    "p-dr": ("l_p", "t_r_s", "tau_p_s", "zeta_d", "omega_d_rad_s", "zeta_d_omega_d_rad_s"),
+    "beta": ("zeta_d", "omega_d_rad_s", "tau_beta_s", "zeta_d_omega_d_rad_s"),
+    "lateral": ("l_p", "t_r_s", "tau_p_s", "zeta_d", "omega_d_rad_s", "zeta_d_omega_d_rad_s",
+                "tau_beta_s"),
+}
+
+
 def _form(name, description, source, outputs, params, num_orders, den_order, delays,
-          derived_names, polys, from_coeffs, derived) -> Form:
+          derived_names, polys, from_coeffs, derived, **own) -> Form:
     lower, upper = zip(*(_BOUNDS[p] for p in params), strict=True)
+    scored = tuple(QUANTITIES[k] for k in _SCORED[name])
+    if name != "q":  # the cramer-rao bound (bench.score.crlb) is the q form's only
+        scored = tuple(dataclasses.replace(q, crlb=False) for q in scored)
     return Form(name=name, description=description, source=source, outputs=outputs,
                 params=params, lower=lower, upper=upper, num_orders=num_orders,
                 den_order=den_order, delays=delays, derived_names=derived_names, _polys=polys,
-                _from_coeffs=from_coeffs, _derived=derived)
+                _from_coeffs=from_coeffs, _derived=derived, scored=scored, **own)
 
 
 _ROLL_PARAMS = ("l_p", "t_r_s", "tau_p_s", "zeta_phi", "omega_phi_rad_s", "zeta_d",
@@ -373,7 +483,8 @@ FORMS: dict[str, Form] = {f.name: f for f in (
           f"{_APP_A}, 4.2.1.2 (q/Fes); seed paper eq. 1", ("q",), loes.PARAMS, (1,), 2,
           ("tau_s",), loes.DERIVED,
           lambda t: ([np.array([t[0], t[1]])], np.array([1.0, t[2], t[3]])),
-          _from_pitch, _pitch_derived),
+          _from_pitch, _pitch_derived, _derived_std=loes.derived_std,
+          _residuals=lambda t, w, h: loes.mil_std_residuals(t, w, np.ravel(h))),
     _form("nz", "normal acceleration: k_n / (s^2 + a1 s + a0) e^(-tau_n_s s)",
           f"{_APP_A}, 4.2.1.2 (nz/Fes)", ("nz",), ("k_n", "a1", "a0", "tau_n_s"), (0,), 2,
           ("tau_n_s",), ("zeta", "omega_rad_s"),
@@ -429,6 +540,12 @@ def form_problem(name, n_outputs=None) -> str | None:
         return (f"form {name!r} needs {form.n_outputs} output(s) ({', '.join(form.outputs)}), "
                 f"got {n_outputs}")
     return None
+
+
+def of(doc) -> Form:
+    """The form a result, truth or estimate document names (``"form"``; the q form where it
+    names none, as interface v1's documents do)."""
+    return get((doc or {}).get("form") or DEFAULT_FORM)
 
 
 def get(name: str) -> Form:

@@ -109,7 +109,6 @@ _SCHEMA = {
     "report": _params(Param("layout", str, "cases", choices=("cases", "table2")),
                       Param("title", str, ""), Param("paper_reference", bool, True)),
 }
-_TRUTH_VALUE_KEYS = ("b1", "b0", "a1", "a0", "tau_s")
 # what str.splitlines breaks at: a key or value the user wrote must not split a problem's line
 _LINE_BREAKS = str.maketrans({c: repr(c)[1:-1] for c in "\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029"})
 # the [identify] keys every case of interface v1 resolved, whatever its method (see _digest)
@@ -488,9 +487,11 @@ def _case_problems(where, case: Case, base_dir: Path) -> list[str]:
     truth = case.truth
     if truth["criterion"] == "values":
         vals = truth.get("values")
-        if not isinstance(vals, dict) or set(vals) != set(_TRUTH_VALUE_KEYS):
+        value_keys = _truth_value_keys(case)
+        if not isinstance(vals, dict) or set(vals) != set(value_keys):
             problems.append(f"{where}: truth.values: must give exactly "
-                            f"{', '.join(_TRUTH_VALUE_KEYS)}")
+                            f"{', '.join(value_keys)} (the parameters of form "
+                            f"{case.identify.get('form', 'q')!r})")
         elif not all(isinstance(v, _NUM) and not isinstance(v, bool) for v in vals.values()):
             problems.append(f"{where}: truth.values: every value must be a number")
     if truth.get("values") is not None and truth["criterion"] != "values":
@@ -499,9 +500,17 @@ def _case_problems(where, case: Case, base_dir: Path) -> list[str]:
     return problems
 
 
+def _truth_value_keys(case: Case) -> tuple[str, ...]:
+    """What ``[truth] values`` must give: the parameters of the case's form (bench.forms)."""
+    from bench import forms
+
+    name = case.identify.get("form", forms.DEFAULT_FORM)
+    return forms.get(name if name in forms.FORMS else forms.DEFAULT_FORM).params
+
+
 def _form_problems(where, case: Case) -> list[str]:
     """``[identify] form`` against the method's declared forms and ``[plant] outputs``."""
-    from bench import forms, loes
+    from bench import forms
 
     form = case.identify.get("form", forms.DEFAULT_FORM)
     if form not in forms.FORMS:
@@ -514,14 +523,6 @@ def _form_problems(where, case: Case) -> list[str]:
     if problem:
         given = "plant.outputs" if outputs is not None else "the plant's one output"
         return [f"{where}: identify.form: {problem} ({given})"]
-    if form != forms.DEFAULT_FORM and case.truth["criterion"] == "values":
-        return [f"{where}: truth.values: explicit truth values are for the form 'q' only"]
-    scored = (*loes.DERIVED, "tau_s")  # bench.score.stats.STAT_KEYS, what every study scores
-    missing = [k for k in scored if k not in (*forms.get(form).params,
-                                              *forms.get(form).derived_names)]
-    if missing:
-        return [f"{where}: identify.form: a study scores {', '.join(scored)}; form {form!r} "
-                f"has no {', '.join(missing)} (identify recorded data with --form {form})"]
     return []
 
 

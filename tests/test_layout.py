@@ -8,6 +8,7 @@ break each rule and see them fail.
 from __future__ import annotations
 
 import ast
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -172,16 +173,19 @@ def _key_tuples(path: Path, keys) -> list[int]:
 
 
 def test_scored_quantities_have_one_owner():
-    from bench import loes
+    from bench import forms
     from bench.report.labels import QUANTITIES
-    from bench.score.stats import STAT_KEYS
 
-    assert sorted(STAT_KEYS) == sorted([*loes.DERIVED, "tau_s"])
-    assert tuple(QUANTITIES) == STAT_KEYS  # every scored quantity has its report label
+    q_keys = forms.get("q").scored_names
+    assert q_keys == ("zeta", "omega_rad_s", "tau_s", "inv_t_theta2_rad_s")
+    for form in forms.FORMS.values():  # every scored quantity has its one report label
+        assert all(QUANTITIES[q.name] == dataclasses.replace(q, crlb=QUANTITIES[q.name].crlb)
+                   for q in form.scored), form.name
+    owners = (ROOT / "bench" / "loes.py", ROOT / "bench" / "forms.py")
     copies = [f"{path.relative_to(ROOT)}:{line}" for path in sorted((ROOT / "bench").rglob("*.py"))
-              if path != ROOT / "bench" / "loes.py" for line in _key_tuples(path, STAT_KEYS)]
-    assert not copies, f"spell the quantities as bench.score.stats.STAT_KEYS: {copies}"
-    assert _key_tuples(ROOT / "bench" / "loes.py", STAT_KEYS)  # the check sees a literal
+              if path not in owners for line in _key_tuples(path, q_keys)]
+    assert not copies, f"loop over the form's quantities (bench.forms.Form.scored): {copies}"
+    assert _key_tuples(ROOT / "bench" / "forms.py", q_keys)  # the check sees a literal
 
 
 # --- the checks themselves fail where they should ----------------------------------------------

@@ -103,19 +103,15 @@ class Estimate:
 
     @property
     def params(self) -> dict[str, float]:
-        if self.form != forms.DEFAULT_FORM:
-            return forms.get(self.form).as_dict(self.theta)
-        return loes.as_dict(self.theta)
+        """Parameters and derived quantities of the form by name."""
+        return forms.get(self.form).as_dict(self.theta)
 
     @property
     def std_error(self) -> dict[str, float]:
-        if self.form != forms.DEFAULT_FORM:
-            form = forms.get(self.form)
-            out = dict(zip(form.params, (float(x) for x in self.std_theta), strict=True))
-            out.update(form.derived_std(self.theta, self.cov))
-            return out
-        out = dict(zip(loes.PARAMS, (float(x) for x in self.std_theta[:5]), strict=True))
-        out.update(loes.derived_std(self.theta, self.cov))
+        """Standard errors of :attr:`params`, the derived ones by the form's propagation."""
+        form = forms.get(self.form)
+        out = dict(zip(form.params, (float(x) for x in self.std_theta), strict=True))
+        out.update(form.derived_std(self.theta, self.cov))
         return out
 
     def to_control(self, pade=None) -> loes.DelayedTf:

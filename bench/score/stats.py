@@ -10,13 +10,23 @@ import math
 
 import numpy as np
 
-from bench import loes
+from bench import forms
 
-__all__ = ["STAT_KEYS", "TABLE2_KEYS", "case_stats", "std_rel_se", "finite"]
+__all__ = ["STAT_KEYS", "TABLE2_KEYS", "case_stats", "std_rel_se", "finite", "clusters",
+           "robust_std", "MAD_TO_STD", "COVERAGE_Z", "CLUSTER_GAP", "CLUSTER_MIN_FRACTION",
+           "CLUSTER_MIN_SIZE"]
 
-# zeta, omega, tau (the three the seed paper's Table 2 reports), then 1/T_theta2
-STAT_KEYS = (*loes.DERIVED[:2], "tau_s", *loes.DERIVED[2:])
-TABLE2_KEYS = STAT_KEYS[:3]
+# the q form's (bench.forms): zeta, omega, tau (the seed paper's Table 2), then 1/T_theta2
+STAT_KEYS = forms.get(forms.DEFAULT_FORM).scored_names
+TABLE2_KEYS = forms.get(forms.DEFAULT_FORM).headline_names
+
+MAD_TO_STD = 1.4826  # 1 / Phi^-1(3/4): the median absolute deviation of a normal is 0.6745 sigma
+COVERAGE_Z = 1.959964  # two-sided 95 % normal quantile
+# clusters (:func:`clusters`): a gap wider than CLUSTER_GAP robust stds of the groups it parts,
+# each group at least CLUSTER_MIN_FRACTION of the runs and CLUSTER_MIN_SIZE runs
+CLUSTER_GAP = 4.0
+CLUSTER_MIN_FRACTION = 0.10
+CLUSTER_MIN_SIZE = 10
 
 
 def finite(values) -> np.ndarray:
@@ -33,20 +43,78 @@ def std_rel_se(kurtosis: float | None, n: int) -> float:
     return math.sqrt(max(kurt - 1.0, 2.0) / (4.0 * max(n - 1, 1)))
 
 
+def robust_std(x) -> float:
+    """``1.4826 x median(|x - median(x)|)``: the std of normal scatter, blind to a few outliers."""
+    x = np.asarray(x, dtype=float)
+    return float(MAD_TO_STD * np.median(np.abs(x - np.median(x)))) if len(x) else float("nan")
+
+
+def clusters(values, gap=CLUSTER_GAP, min_fraction=CLUSTER_MIN_FRACTION,
+             min_size=CLUSTER_MIN_SIZE) -> list[int]:
+    """Sizes of the clusters the estimates ``values`` form, in increasing order of value; one
+    entry (all of them) for a unimodal sample.
+
+    The rule (deterministic, no random draw): sort the values; among the cuts that leave at
+    least ``m = max(min_size, ceil(min_fraction n))`` values on each side, take the widest gap
+    between neighbours and split each side the same way; the cut parts two clusters when its
+    gap is wider than ``gap`` times the larger robust std (:func:`robust_std`) of the two
+    groups beside it, otherwise those two groups are one. Measuring a gap against the spread of
+    the groups it parts (not of the whole sample) finds well separated modes of any weights; a
+    heavy tail is not a cluster, because a group cut out of a tail is itself widely spread, and
+    runaways fewer than ``m`` never make one.
+    """
+    x = np.sort(finite(values))
+    m = max(int(min_size), math.ceil(min_fraction * len(x)))
+    return [len(g) for g in _split(x, m, gap)] if len(x) else []
+
+
+def _split(x, m, gap) -> list[np.ndarray]:
+    n = len(x)
+    if n < 2 * m:
+        return [x]
+    gaps = np.diff(x)[m - 1:n - m]  # gap i parts x[:m + i] from x[m + i:]
+    i = int(np.argmax(gaps))
+    left, right = _split(x[:m + i], m, gap), _split(x[m + i:], m, gap)
+    # the spread beside the gap: a side's own, or its cluster next to the gap where it has split
+    spread = max(robust_std(left[-1]), robust_std(right[0]))
+    if gaps[i] > gap * spread:
+        return left + right
+    return [*left[:-1], np.concatenate([left[-1], right[0]]), *right[1:]]
+
+
+def _robust(x, se, x_paired, se_paired) -> dict:
+    """The robust honesty figures of one quantity (module docstring)."""
+    se_med = float(np.median(se)) if len(se) else None
+    rstd = robust_std(x)
+    if rstd <= 1e-12 * max(abs(float(np.median(x))), 1e-300):
+        rstd = 0.0  # identical runs: rounding, not scatter
+    covered = (np.abs(x_paired - np.mean(x)) <= COVERAGE_Z * se_paired) if len(se_paired) else None
+    out = {"std_error_median": se_med, "robust_std": rstd,
+           "error_bar_ratio_robust": rstd / se_med if se_med and rstd > 0 else None,
+           "coverage_95": float(np.mean(covered)) if covered is not None else None}
+    sizes = clusters(x)
+    if len(sizes) > 1:
+        out["clusters"] = sizes
+    return out
+
+
 def case_stats(runs: list[dict], truth: dict, bound: dict | None = None,
-               band_bound: dict | None = None) -> dict:
-    """Statistics of the converged runs of one case, per quantity of :data:`STAT_KEYS`.
+               band_bound: dict | None = None, form: forms.Form | None = None) -> dict:
+    """Statistics of the converged runs of one case, per scored quantity of its form (``form``,
+    else the one ``truth`` names, :func:`bench.forms.of`).
 
     Beside mean, std, bias, RMSE and mean reported standard error: ``error_bar_ratio`` = Monte
     Carlo std / mean reported standard error (1 for honest error bars), ``bias_in_se`` = bias
     divided by the standard error of the mean, std / sqrt(n), and where the record's Cramer-Rao
     bound ``bound`` is known, ``crlb_std`` and ``efficiency`` = CRLB std / Monte Carlo std, and
-    the same from the in-band bound ``band_bound`` (``crlb_band_std``, ``band_efficiency``).
+    the same from the in-band bound ``band_bound`` (``crlb_band_std``, ``band_efficiency``);
+    then the robust figures of the module docstring.
     """
     bound, band_bound = bound or {}, band_bound or {}
+    form = form or forms.of(truth)
     ok = [r for r in runs if r["converged"]]
     stats = {}
-    for key in STAT_KEYS:
+    for key in form.scored_names:
         x = finite(r["estimate"].get(key) for r in ok)
         se = finite(r["std_error"].get(key) for r in ok)
         n = len(x)
@@ -73,5 +141,15 @@ def case_stats(runs: list[dict], truth: dict, bound: dict | None = None,
             "crlb_band_std": band_bound.get(key),
             "band_efficiency": (band_bound[key] / std if band_bound.get(key) and std > 0
                                 else None),
+            **_robust(x, se, *_paired(ok, key)),
         }
     return stats
+
+
+def _paired(runs, key) -> tuple[np.ndarray, np.ndarray]:
+    """Estimates and standard errors of the runs that report both as finite numbers."""
+    pairs = [(r["estimate"].get(key), r["std_error"].get(key)) for r in runs]
+    pairs = [(x, s) for x, s in pairs if x is not None and s is not None and math.isfinite(x)
+             and math.isfinite(s)]
+    return (np.array([p[0] for p in pairs], dtype=float),
+            np.array([p[1] for p in pairs], dtype=float))

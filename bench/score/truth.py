@@ -34,7 +34,7 @@ import scipy.optimize
 from bench import forms, loes
 
 __all__ = ["Truth", "mil_std_truth", "complex_ls_truth", "explicit_truth", "log_grid",
-           "form_truth"]
+           "form_truth", "fit_truth"]
 
 
 @dataclass(frozen=True)
@@ -50,9 +50,8 @@ class Truth:
 
     @property
     def params(self) -> dict[str, float]:
-        if self.form != forms.DEFAULT_FORM:
-            return forms.get(self.form).as_dict(self.theta)
-        return loes.as_dict(self.theta)
+        """Parameters and derived quantities of the truth's form by name."""
+        return forms.get(self.form).as_dict(self.theta)
 
     def to_control(self, pade=None) -> loes.DelayedTf:
         """The truth LOES as ``(tf, delay_s)``, as :meth:`bench.identify.Estimate.to_control`."""
@@ -144,14 +143,26 @@ def _fit_complex_ls(omega, h, u, start):
 
 
 def explicit_truth(values: dict, frequency_response=None, band_rad_s=(0.1, 10.0),
-                   points=60) -> Truth:
-    """Truth given by the scenario (``truth.values``); ``J`` computed where the plant is known."""
-    theta = np.array([float(values[k]) for k in loes.PARAMS])
+                   points=60, form_name: str = forms.DEFAULT_FORM) -> Truth:
+    """Truth given by the scenario (``truth.values``, the parameters of form ``form_name`` by
+    name); the form's ``J`` computed where the plant is known."""
+    form = forms.get(form_name)
+    theta = np.array([float(values[k]) for k in form.params])
     cost = float("nan")
     if frequency_response is not None:
         omega = log_grid(band_rad_s, points)
-        cost = loes.mil_std_cost(theta, omega, frequency_response(omega))
-    return Truth(theta=theta, criterion="values", cost=cost, band_rad_s=tuple(band_rad_s))
+        cost = form.mil_std_cost(theta, omega, frequency_response(omega))
+    return Truth(theta=theta, criterion="values", cost=cost, band_rad_s=tuple(band_rad_s),
+                 form=form_name)
+
+
+def fit_truth(form_name: str, frequency_response, band_rad_s=(0.1, 10.0), points=60) -> Truth:
+    """The MIL-STD-1797A truth of any form: the pitch form's own global search
+    (:func:`mil_std_truth`, whose grid of modal starts is the q form's), every other form's by
+    :func:`form_truth`."""
+    if form_name == forms.DEFAULT_FORM:
+        return mil_std_truth(frequency_response, band_rad_s, points)
+    return form_truth(form_name, frequency_response, band_rad_s, points)
 
 
 _TRIAL_DELAYS_S = (0.0, 0.05, 0.1, 0.2)

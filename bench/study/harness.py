@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import forms, loes, plants
+from bench import forms, plants
 from bench import identify as identifiers
 from bench.errors import BenchError
 from bench.identify import reference
@@ -146,9 +146,8 @@ def run_one(prep: Prepared, seed: int, run_index: int) -> dict:
             extra["simulate_seconds"] = flown_s
         if np.all(np.isfinite(est.theta)):
             # fit quality beside parameter error: MIL-STD J against the plant's response
-            fit_j = (loes.mil_std_cost(est.theta, prep.truth_omega, prep.truth_response)
-                     if est.form == forms.DEFAULT_FORM else forms.get(est.form).mil_std_cost(
-                         est.theta, prep.truth_omega, prep.truth_response))
+            fit_j = forms.get(est.form).mil_std_cost(est.theta, prep.truth_omega,
+                                                     prep.truth_response)
             extra["fit_cost_J"] = fit_j
             extra["fit_cost_ratio"] = fit_j / prep.truth.cost if prep.truth.cost > 0 else None
     except (BenchError, np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:

@@ -20,23 +20,16 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import plants
+from bench import forms, plants
 from bench import scenario as scenario_mod
 from bench.errors import BenchError, PlantError
-from bench.forms import DEFAULT_FORM
 from bench.identify.base import record_transforms, uniform_grid
 from bench.inputs import make_input
 from bench.noise import noise_std
 from bench.pilot import closed_loop, resolve_gain
 from bench.record import Record
 from bench.score.crlb import crlb_bands
-from bench.score.truth import (
-    complex_ls_truth,
-    explicit_truth,
-    form_truth,
-    log_grid,
-    mil_std_truth,
-)
+from bench.score.truth import complex_ls_truth, explicit_truth, fit_truth, log_grid
 from bench.turbulence import Turbulence
 
 __all__ = ["Prepared", "prepare", "prepare_all", "check_plants", "time_grid", "plant_for",
@@ -103,29 +96,28 @@ def prepare(case: scenario_mod.Case, base_dir: Path) -> Prepared:
         _CACHE.records[case.record_key] = plant.simulate(t, u)
     clean = _CACHE.records[case.record_key]
     truth_spec = case.truth
-    form = case.identify.get("form", DEFAULT_FORM)
+    form = forms.get(case.identify.get("form", forms.DEFAULT_FORM))
     if case.truth_key not in _CACHE.truths:
         band = tuple(truth_spec["band_rad_s"])
-        if form != DEFAULT_FORM:  # several outputs or another form (bench.forms)
-            truth = form_truth(form, plant.frequency_response, band, truth_spec["points"])
-        elif truth_spec["criterion"] == "values":
+        if truth_spec["criterion"] == "values":
             truth = explicit_truth(truth_spec["values"], plant.frequency_response, band,
-                                   truth_spec["points"])
+                                   truth_spec["points"], form.name)
         else:
-            truth = mil_std_truth(plant.frequency_response, band, truth_spec["points"])
+            truth = fit_truth(form.name, plant.frequency_response, band, truth_spec["points"])
         _CACHE.truths[case.truth_key] = truth
     truth = _CACHE.truths[case.truth_key]
     omega = uniform_grid(case.settings.band_rad_s, case.settings.points)
-    if form == DEFAULT_FORM:
+    bounded = form.has_crlb  # the complex-LS truth and the Cramer-Rao bound (bench.score.crlb)
+    if bounded:
         u_tr, _ = record_transforms(Record(t, clean.inputs, clean.outputs, clean.hold), omega)
         truth_cls = complex_ls_truth(plant.frequency_response, omega, u_tr, truth.theta)
-    else:  # the complex least-squares truth is the q form's only
+    else:
         truth_cls = truth
     w_truth = log_grid(truth_spec["band_rad_s"], truth_spec["points"])
     sigma = noise_std(case.noise["level"], case.noise.get("std", 0.0), clean.outputs)
     bound = band_bound = {}
     pilot = _pilot(case, plant, t, clean.inputs)
-    if clean.hold == "zoh" and case.calm and pilot is None and form == DEFAULT_FORM:
+    if clean.hold == "zoh" and case.calm and pilot is None and bounded:
         bound, band_bound = crlb_bands(truth_cls.theta, t, clean.inputs, sigma,
                                        [None, case.settings.band_rad_s])
     return Prepared(case, plant, t, clean, truth, truth_cls, w_truth,

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.score.stats import STAT_KEYS, case_stats, finite
+from bench import forms
+from bench.score.stats import case_stats, finite
 from bench.study.store import SCHEMA_VERSION, Store
 
 __all__ = ["result_document", "provenance", "study_runs"]
@@ -51,6 +52,15 @@ def study_runs(store: Store, case_index: int | None = None) -> list[dict]:
     return [r for r in store.runs(case_index) if seeds is None or r["run_index"] < seeds]
 
 
+def _truth(form, truth: dict) -> dict:
+    """A case's truth in the document: the form's scored quantities and ``cost``, then its other
+    parameters, the criterion and its grid (and ``form`` where it is not the q form)."""
+    head = {k: truth[k] for k in (*form.scored_names, "cost")}
+    rest = [k for k in form.params if k not in head]
+    out = head | {k: truth.get(k) for k in (*rest, "criterion", "band_rad_s", "points")}
+    return out | ({"form": form.name} if "form" in truth else {})
+
+
 def result_document(store: Store) -> dict:
     """The documented ``run --json`` document, computed from the store alone (the runs of the
     study's last ``seeds``; a store resumed with fewer seeds keeps its other runs)."""
@@ -59,15 +69,15 @@ def result_document(store: Store) -> dict:
     for c in store.cases():
         runs = study_runs(store, c["case_index"])
         truth = c["truth"]
+        form = forms.of(truth)
         secs = [r["seconds"] for r in runs]
         cases.append({
             "params": c["params"], "label": c["label"],
-            "truth": {k: truth[k] for k in (*STAT_KEYS, "cost")} | {
-                k: truth.get(k) for k in ("b1", "b0", "a1", "a0", "criterion", "band_rad_s",
-                                          "points")},
+            "truth": _truth(form, truth),
             "truth_complex_ls": c["info"].get("truth_complex_ls"),
             "runs": len(runs), "converged": sum(r["converged"] for r in runs),
-            "stats": case_stats(runs, truth, c["info"].get("crlb"), c["info"].get("crlb_band")),
+            "stats": case_stats(runs, truth, c["info"].get("crlb"), c["info"].get("crlb_band"),
+                                form),
             "seconds_per_run": float(np.mean(secs)) if secs else None,
             "failures": sorted({r["reason"] for r in runs if not r["converged"]}),
             "fit_cost_ratio_median": _median_extra(runs, "fit_cost_ratio"),
