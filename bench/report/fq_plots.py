@@ -265,6 +265,9 @@ def bode_envelope_plot(store, out_dir, evaluation: list[dict] | None = None) -> 
     response = fq.plant_response(store, cases[0]["case_index"]) if cases else None
     if response is None:
         return _empty(out_dir, "fq_bode_envelopes", "No plant frequency response stored.")
+    if any(k not in cases[0]["truth"] for k in loes.PARAMS):
+        return _empty(out_dir, "fq_bode_envelopes", "The MIL-STD-1797A mismatch envelopes "
+                      "are drawn around a pitch LOES; this study's form has none.")
     w, h = response
     env = mismatch_envelopes(w)
     plt = pyplot()

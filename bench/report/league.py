@@ -1,10 +1,12 @@
 """The league table of a study with more than one method, computed from its store alone.
 
 Cases are grouped by every parameter but ``identify.method``; in each group every method gets,
-per quantity of :data:`bench.score.stats.TABLE2_KEYS`: bias against the truth, std, RMSE,
-error-bar ratio (Monte Carlo std / mean reported standard error) and the coverage of its 95 %
-intervals (the fraction of converged runs whose estimate +/- 1.96 SE covers the Monte Carlo
-mean, so the error bars are judged apart from the definitional bias against the MIL-STD truth);
+per headline quantity of the case's form (:attr:`bench.forms.Form.headline_names`: the q form's
+zeta, omega, tau): bias against the truth, std, RMSE, error-bar ratio (Monte Carlo std / mean
+reported standard error) and the coverage of its 95 % intervals (``coverage_95`` of
+:mod:`bench.score.stats`: the fraction of converged runs whose estimate +/- 1.96 SE covers the
+Monte Carlo mean, so the error bars are judged apart from the definitional bias against the
+MIL-STD truth);
 beside them the converged fraction, the median J ratio to the truth and the ms per
 identification. Two methods' difference counts as larger than its Monte Carlo uncertainty when
 
@@ -21,10 +23,11 @@ import math
 
 import numpy as np
 
+from bench import forms
 from bench.report.blocks import Heading, Image, Paragraph, Table, code, spans, strong
 from bench.report.labels import QUANTITIES, case_words
 from bench.report.plotting import pyplot, save_figure
-from bench.score.stats import TABLE2_KEYS, std_rel_se
+from bench.score.stats import COVERAGE_Z, std_rel_se
 from bench.study.results import result_document
 
 __all__ = ["league", "league_blocks", "headline", "write_league_plot", "LEAGUE_PLOT", "COVER_Z",
@@ -32,7 +35,7 @@ __all__ = ["league", "league_blocks", "headline", "write_league_plot", "LEAGUE_P
 
 METHOD_KEY = "identify.method"
 NOISE_KEY = "noise.level"
-COVER_Z = 1.96  # two-sided 95 % normal quantile
+COVER_Z = COVERAGE_Z  # two-sided 95 % normal quantile
 BOOTSTRAP_DRAWS = 2000
 BOOTSTRAP_SEED = 20160301
 LEAGUE_PLOT = "league"
@@ -49,25 +52,18 @@ def _reading_order(group: dict) -> tuple:
             float(params.get(NOISE_KEY, 0.0)))
 
 
-def _coverage(runs: list[dict], key: str, mean: float | None) -> float | None:
-    """Fraction of converged runs with a finite SE whose +/- COVER_Z SE interval covers mean."""
-    if mean is None:
-        return None
-    pairs = [(r["estimate"].get(key), r["std_error"].get(key)) for r in runs if r["converged"]]
-    pairs = [(x, s) for x, s in pairs if x is not None and s is not None
-             and math.isfinite(x) and math.isfinite(s)]
-    if not pairs:
-        return None
-    return float(np.mean([abs(x - mean) <= COVER_Z * s for x, s in pairs]))
+def _keys(case: dict) -> tuple[str, ...]:
+    """The quantities the league compares: the case's form's headline ones."""
+    return forms.of(case["truth"]).headline_names
 
 
-def _method_row(case: dict, runs: list[dict]) -> dict:
+def _method_row(case: dict) -> dict:
     quantities = {}
-    for key in TABLE2_KEYS:
+    for key in _keys(case):
         st = case["stats"][key]
         quantities[key] = {f: st.get(f) for f in ("bias", "std", "rmse", "error_bar_ratio", "n",
                                                   "kurtosis")}
-        quantities[key]["coverage"] = _coverage(runs, key, st.get("mean"))
+        quantities[key]["coverage"] = st.get("coverage_95")
     secs = case.get("seconds_per_run")
     return {"method": case["params"].get(METHOD_KEY), "case": case_words(case["params"]),
             "runs": case["runs"], "converged": case["converged"],
@@ -148,12 +144,13 @@ def league(store, doc: dict | None = None) -> dict:
     for g in sorted(groups.values(), key=_reading_order):
         if len(g["cases"]) < 2:
             continue
-        rows = [_method_row(c, runs) for c, runs in g["cases"]]
+        rows = [_method_row(c) for c, _ in g["cases"]]
+        keys = _keys(g["cases"][0][0])
         diffs = []
         for i, (ca, ra) in enumerate(g["cases"]):
             for j in range(i + 1, len(rows)):
                 cb, rb = g["cases"][j]
-                for key in TABLE2_KEYS:
+                for key in keys:
                     diffs.append({"a": rows[i]["method"], "b": rows[j]["method"],
                                   "quantity": key,
                                   **_std_ratio(rows[i]["quantities"][key],
@@ -161,7 +158,7 @@ def league(store, doc: dict | None = None) -> dict:
                                   **_rmse_difference(_estimates(ra, key), _estimates(rb, key),
                                                      ca["truth"][key], rng)})
         out.append({"params": g["params"], "case": g["case"], "methods": rows,
-                    "differences": diffs})
+                    "differences": diffs, "quantities": list(keys)})
     return {"schema_version": 1, "scenario": doc.get("scenario"),
             "bootstrap": {"draws": BOOTSTRAP_DRAWS, "seed": BOOTSTRAP_SEED}, "groups": out}
 
@@ -195,39 +192,31 @@ def _difference_cells(diffs: list[dict]) -> list[str]:
 
 def league_blocks(table: dict) -> list:
     """The comparison section (:mod:`bench.report.blocks`) of a :func:`league` document; empty
-    when no group has more than one method."""
+    when no group has more than one method. Groups of different forms get a table each."""
     if not table["groups"]:
         return []
-    head = ["case", "method", "conv.", "ms/id", "J / truth J",
-            *(f"{QUANTITIES[k].label} bias / std / RMSE" for k in TABLE2_KEYS),
-            *(f"{QUANTITIES[k].short} r / cov." for k in TABLE2_KEYS)]
-    rows, diff_rows = [], []
+    by_keys: dict[tuple, list] = {}
     for g in table["groups"]:
-        for m in g["methods"]:
-            qs = m["quantities"]
-            rows.append([g["case"], m["method"], _pct(m["converged_fraction"]),
-                         _num(m["ms_per_identification"], ".2f"), _num(m["j_ratio_median"], ".2f"),
-                         *(f"{_scaled(qs[k]['bias'], k)} / {_scaled(qs[k]['std'], k)} / "
-                           f"{_scaled(qs[k]['rmse'], k)}" for k in TABLE2_KEYS),
-                         *(f"{_num(qs[k]['error_bar_ratio'], '.2f')} / "
-                           f"{_pct(qs[k]['coverage'])}" for k in TABLE2_KEYS)])
-        pairs: dict[tuple, list] = {}
-        for d in g["differences"]:
-            pairs.setdefault((d["b"], d["a"]), []).append(d)
-        for (b, a), diffs in pairs.items():
-            if any(d["std_differs"] or d["rmse_differs"] for d in diffs):
-                diff_rows.append([g["case"], f"{b} vs {a}", *_difference_cells(diffs)])
+        by_keys.setdefault(tuple(_group_keys(g)), []).append(g)
     boot = table["bootstrap"]
-    return [Heading(2, "Method comparison"),
-            Paragraph(spans(
-                "Per case and method: bias against the MIL-STD-1797A truth, Monte Carlo std and "
-                "RMSE; conv. = converged fraction; ms/id = ms per identification; J / truth J = "
-                "median over runs of the identified LOES's MIL-STD-1797A mismatch over the "
-                "truth's; r = error-bar ratio (std / mean reported SE, 1 = honest); cov. = "
-                "fraction of runs whose estimate ± 1.96 SE covers the Monte Carlo mean (95 % "
-                "for honest error bars, apart from the bias). Computed by ",
-                code("bench/report/league.py"), ".")),
-            Table(head, rows),
+    out = [Heading(2, "Method comparison"),
+           Paragraph(spans(
+               "Per case and method: bias against the MIL-STD-1797A truth, Monte Carlo std and "
+               "RMSE; conv. = converged fraction; ms/id = ms per identification; J / truth J = "
+               "median over runs of the identified LOES's MIL-STD-1797A mismatch over the "
+               "truth's; r = error-bar ratio (std / mean reported SE, 1 = honest); cov. = "
+               "fraction of runs whose estimate ± 1.96 SE covers the Monte Carlo mean (95 % "
+               "for honest error bars, apart from the bias). Computed by ",
+               code("bench/report/league.py"), "."))]
+    diff_tables = []
+    for keys, groups in by_keys.items():
+        tables, diff_rows = _league_rows(keys, groups)
+        out.append(tables)
+        if diff_rows:
+            diff_tables.append(Table(["case", "b vs a",
+                                      *(f"{QUANTITIES[k].label} std ratio / RMSE diff"
+                                        for k in keys)], diff_rows))
+    return [*out,
             Heading(3, "Differences larger than their Monte Carlo uncertainty"),
             Paragraph(f"Per pair of methods \"b vs a\" and quantity: std_b / std_a and RMSE_b - "
                       f"RMSE_a (RMSE over the runs both converged on), marked * when larger than "
@@ -239,13 +228,38 @@ def league_blocks(table: dict) -> list:
                       "uncertainty: every RMSE difference there is marked. Pairs with no marked "
                       "difference are left out; the intervals are in "
                       "the JSON of `loes-bench compare --json`."),
-            Table(["case", "b vs a",
-                   *(f"{QUANTITIES[k].label} std ratio / RMSE diff" for k in TABLE2_KEYS)],
-                  diff_rows) if diff_rows else
-            Paragraph("No difference between methods is larger than its Monte Carlo "
-                      "uncertainty."),
+            *(diff_tables or [Paragraph("No difference between methods is larger than its "
+                                        "Monte Carlo uncertainty.")]),
             Image(f"{LEAGUE_PLOT}.png", "std (solid) and RMSE (dashed) against noise level per "
                   "method, one row per plant and input")]
+
+
+def _group_keys(g: dict) -> list[str]:
+    """A league group's quantities (a document written before groups named them: the q form's)."""
+    return g.get("quantities") or list(forms.get(forms.DEFAULT_FORM).headline_names)
+
+
+def _league_rows(keys, groups) -> tuple[Table, list]:
+    head = ["case", "method", "conv.", "ms/id", "J / truth J",
+            *(f"{QUANTITIES[k].label} bias / std / RMSE" for k in keys),
+            *(f"{QUANTITIES[k].short} r / cov." for k in keys)]
+    rows, diff_rows = [], []
+    for g in groups:
+        for m in g["methods"]:
+            qs = m["quantities"]
+            rows.append([g["case"], m["method"], _pct(m["converged_fraction"]),
+                         _num(m["ms_per_identification"], ".2f"), _num(m["j_ratio_median"], ".2f"),
+                         *(f"{_scaled(qs[k]['bias'], k)} / {_scaled(qs[k]['std'], k)} / "
+                           f"{_scaled(qs[k]['rmse'], k)}" for k in keys),
+                         *(f"{_num(qs[k]['error_bar_ratio'], '.2f')} / "
+                           f"{_pct(qs[k]['coverage'])}" for k in keys)])
+        pairs: dict[tuple, list] = {}
+        for d in g["differences"]:
+            pairs.setdefault((d["b"], d["a"]), []).append(d)
+        for (b, a), diffs in pairs.items():
+            if any(d["std_differs"] or d["rmse_differs"] for d in diffs):
+                diff_rows.append([g["case"], f"{b} vs {a}", *_difference_cells(diffs)])
+    return Table(head, rows), diff_rows
 
 
 def headline(table: dict) -> list[tuple]:
@@ -263,7 +277,7 @@ def headline(table: dict) -> list[tuple]:
         rest = {k: v for k, v in g["params"].items() if k != NOISE_KEY}
         level = float(g["params"].get(NOISE_KEY, 0.0))
         parts = []
-        for key in TABLE2_KEYS:
+        for key in _group_keys(g):
             q = QUANTITIES[key]
             ranked = sorted((m for m in g["methods"] if m["quantities"][key]["rmse"] is not None),
                             key=lambda m: m["quantities"][key]["rmse"])
@@ -293,18 +307,22 @@ def write_league_plot(table: dict, out_dir) -> list:
     for g in table["groups"]:
         rest = {k: v for k, v in g["params"].items() if k != NOISE_KEY}
         r = rows.setdefault(tuple((k, repr(v)) for k, v in rest.items()),
-                            {"title": case_words(rest) or "all cases", "points": {}})
+                            {"title": case_words(rest) or "all cases", "points": {},
+                             "keys": _group_keys(g)})
         level = float(g["params"].get(NOISE_KEY, 0.0))
         for m in g["methods"]:
             r["points"].setdefault(m["method"], []).append((level, m["quantities"]))
     if not rows:
         return []
     plt = pyplot()
-    fig, axes = plt.subplots(len(rows), len(TABLE2_KEYS), squeeze=False,
-                             figsize=(4.2 * len(TABLE2_KEYS), 2.8 * len(rows) + 0.6))
+    width = max(len(r["keys"]) for r in rows.values())
+    fig, axes = plt.subplots(len(rows), width, squeeze=False,
+                             figsize=(4.2 * width, 2.8 * len(rows) + 0.6))
     methods = list(dict.fromkeys(m for r in rows.values() for m in r["points"]))
     for i, r in enumerate(rows.values()):
-        for j, key in enumerate(TABLE2_KEYS):
+        for j in range(len(r["keys"]), width):
+            axes[i, j].set_visible(False)
+        for j, key in enumerate(r["keys"]):
             ax, q = axes[i, j], QUANTITIES[key]
             for m, pts in r["points"].items():
                 pts = sorted(pts, key=lambda p: p[0])

@@ -18,9 +18,10 @@ from pathlib import Path
 
 import jinja2
 
+from bench import forms
 from bench.report import fq_plots
 from bench.report.blocks import Block, Heading, Image, Paragraph, Table, code, spans, strong
-from bench.report.labels import bandwidth_text, case_name, dropback_text
+from bench.report.labels import QUANTITIES, bandwidth_text, case_name, dropback_text
 from bench.score import fq
 from bench.score.n_alpha import AIRSPEED_CAVEAT
 from bench.study.results import result_document
@@ -201,10 +202,20 @@ def _level_cell(level) -> tuple[str, str]:
     return ("n/a", "") if level is None else (f"{level}", f"l{level}")
 
 
+def _study_keys(doc: dict, field: str) -> list[str]:
+    """The scored (``field = "scored_names"``) or headline quantities of every form in the
+    study, in order of first appearance."""
+    return list(dict.fromkeys(k for c in doc["cases"]
+                              for k in getattr(forms.of(c["truth"]), field)))
+
+
 def _case_table(doc: dict, evaluation: list[dict]) -> dict:
     by_index = {ev["case_index"]: ev for ev in evaluation}
-    head = ["case", "runs (conv.)", "truth zeta / omega / tau ms / J", "zeta", "omega (rad/s)",
-            "tau (ms)", "1/T_theta2 (rad/s)", "J / truth J (median over runs)",
+    keys, head_keys = _study_keys(doc, "scored_names"), _study_keys(doc, "headline_names")
+    shown = [f"{QUANTITIES[k].short} ms" if QUANTITIES[k].shown_unit == "ms"
+             else QUANTITIES[k].short for k in head_keys]
+    head = ["case", "runs (conv.)", f"truth {' / '.join(shown)} / J",
+            *(QUANTITIES[k].label for k in keys), "J / truth J (median over runs)",
             "J of median LOES", "median LOES in envelopes", "truth Level", "median LOES Level",
             "plant bandwidth (MIL-STD-1797A 4.2.1.2)", "median LOES dropback (Gibson)"]
     rows = []
@@ -213,13 +224,13 @@ def _case_table(doc: dict, evaluation: list[dict]) -> dict:
         t, st = c["truth"], c["stats"]
         fit = (ev.get("fit") or {}).get("median") or {}
         median = (ev.get("median") or {}).get("verdict") or {}
+        truth = " / ".join(f"{t[k] * QUANTITIES[k].scale:.{QUANTITIES[k].digits}f}"
+                           if t.get(k) is not None else "n/a" for k in head_keys)
         rows.append([
             (case_name(c), "text"), (f"{c['runs']} ({c['converged']})", ""),
-            (f"{t['zeta']:.3f} / {t['omega_rad_s']:.3f} / {1e3 * t['tau_s']:.1f} / "
-             f"{t['cost']:.2f}", ""),
-            (_mean_std(st["zeta"]), ""), (_mean_std(st["omega_rad_s"]), ""),
-            (_mean_std(st["tau_s"], 1e3, ".1f"), ""),
-            (_mean_std(st["inv_t_theta2_rad_s"]), ""),
+            (f"{truth} / {t['cost']:.2f}", ""),
+            *((_mean_std(st.get(k), QUANTITIES[k].scale, f".{QUANTITIES[k].digits}f"), "")
+              for k in keys),
             (_num(c.get("fit_cost_ratio_median"), ".2f"), ""),
             (_num(fit.get("cost_J"), ".2f"), ""),
             (_yes_no(fit.get("within_envelopes")), ""),

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import loes
+from bench import forms
 from bench.noise import add_noise, run_rng
 from bench.report.blocks import (
     Bullets,
@@ -34,7 +34,7 @@ from bench.report.blocks import (
 from bench.report.labels import QUANTITIES, case_name
 from bench.report.league import headline, league, league_blocks, write_league_plot
 from bench.report.plotting import pyplot, save_figure
-from bench.score.stats import STAT_KEYS, TABLE2_KEYS, std_rel_se
+from bench.score.stats import std_rel_se
 from bench.study.results import result_document
 from bench.study.store import Store
 from bench.turbulence import SEVERITIES
@@ -104,11 +104,11 @@ def _case_rows(doc):
     for c in doc["cases"]:
         row = {**c["params"], "runs": c["runs"], "converged": c["converged"],
                "seconds_per_run": c["seconds_per_run"]}
-        for key in STAT_KEYS:
+        for key in forms.of(c["truth"]).scored_names:
             st = c["stats"][key]
             row[f"truth_{key}"] = c["truth"][key]
             for f in ("mean", "std", "bias", "rmse", "std_error_mean", "error_bar_ratio",
-                      "bias_in_se"):
+                      "bias_in_se", *_ROBUST):
                 row[f"{key}_{f}"] = st.get(f)
         row["truth_cost_J"] = c["truth"]["cost"]
         rows.append(row)
@@ -125,27 +125,84 @@ def _write_csv(path, rows):
         w.writerows(rows)
 
 
-def _summary_blocks(doc, title) -> list:
-    """``summary.md``: conditions, the per-case table, error bars, plant diagnostics."""
+_ROBUST = ("std_error_median", "robust_std", "error_bar_ratio_robust", "coverage_95", "clusters")
+
+
+def _by_form(cases) -> list[tuple[forms.Form, list]]:
+    """The cases grouped by their form (:func:`bench.forms.of` of their truth), in order."""
+    groups: dict[str, tuple] = {}
+    for c in cases:
+        form = forms.of(c["truth"])
+        groups.setdefault(form.name, (form, []))[1].append(c)
+    return list(groups.values())
+
+
+def _shown(key) -> str:
+    """A quantity's short name with ``ms`` where a table shows it in ms (headers of truths)."""
+    q = QUANTITIES[key]
+    return f"{q.short} ms" if q.shown_unit == "ms" else q.short
+
+
+def _value(x, key) -> str:
+    q = QUANTITIES[key]
+    return f"{x * q.scale:.{q.digits}f}"
+
+
+def _cell(stat, key) -> str:
+    """A summary cell: mean ± std, or the cluster sizes where the runs form several clusters
+    (one mean would describe none of them)."""
+    if stat and stat.get("clusters"):
+        return (f"clusters {'/'.join(str(n) for n in stat['clusters'])} (median "
+                f"{_value(stat['median'], key)})")
+    return _fmt(stat, key)
+
+
+def _ratios(st, keys, field) -> str:
+    return "/".join(f"{st[k][field]:.2f}" if st[k].get(field) else "n/a" for k in keys)
+
+
+def _coverages(st, keys) -> str:
+    return "/".join(_num(None if st[k].get("coverage_95") is None
+                         else 100 * st[k]["coverage_95"], ".0f") for k in keys)
+
+
+def _summary_table(form, cases) -> Table:
+    keys, head = form.scored_names, form.headline_names
+    shorts = "/".join(QUANTITIES[k].short for k in head)
     rows = []
-    for c in doc["cases"]:
+    for c in cases:
         t, st = c["truth"], c["stats"]
-        ratios = "/".join(f"{st[k]['error_bar_ratio']:.2f}" if st[k].get("error_bar_ratio")
-                          else "n/a" for k in TABLE2_KEYS)
         rows.append([case_name(c), f"{c['runs']} ({c['converged']})",
-                     f"{t['zeta']:.3f} / {t['omega_rad_s']:.3f} / {1e3 * t['tau_s']:.1f} / "
-                     f"{t['cost']:.2f}",
-                     *(_fmt(st[k], k) for k in STAT_KEYS), ratios,
+                     " / ".join(_value(t[k], k) for k in head) + f" / {t['cost']:.2f}",
+                     *(_cell(st[k], k) for k in keys), _ratios(st, head, "error_bar_ratio"),
+                     _ratios(st, head, "error_bar_ratio_robust"), _coverages(st, head),
                      _num(c.get("fit_cost_ratio_median"), ".2f"),
                      f"{1e3 * (c['seconds_per_run'] or 0):.1f}"])
-    out = [Heading(1, title or doc["scenario"]), _conditions(doc),
-           Table(["case", "runs (conv.)", "truth zeta / omega / tau ms / J",
-                  *(QUANTITIES[k].label for k in STAT_KEYS), "error-bar ratio zeta/omega/tau",
-                  "J / truth J (median)", "ms/run"], rows),
+    return Table(["case", "runs (conv.)", f"truth {' / '.join(_shown(k) for k in head)} / J",
+                  *(QUANTITIES[k].label for k in keys), f"error-bar ratio {shorts}",
+                  f"robust ratio {shorts}", f"coverage % {shorts}", "J / truth J (median)",
+                  "ms/run"], rows)
+
+
+def _summary_blocks(doc, title) -> list:
+    """``summary.md``: conditions, the per-case table (one per form), error bars, plant
+    diagnostics."""
+    grouped = _by_form(doc["cases"])
+    tables = []
+    for form, cases in grouped:
+        if len(grouped) > 1:
+            tables.append(Heading(2, f"Form {form.name}: {form.description}"))
+        tables.append(_summary_table(form, cases))
+    out = [Heading(1, title or doc["scenario"]), _conditions(doc), *tables,
            Paragraph("Error-bar ratio = Monte Carlo std / mean reported standard error (1 = "
-                     "honest). J / truth J: the identified LOES's MIL-STD-1797A mismatch against "
-                     "the plant's response over the truth's band, divided by the truth's own J "
-                     "(1 = as good a match as the best LOES)."),
+                     "honest); robust ratio = 1.4826 x median absolute deviation / median "
+                     "reported standard error (blind to a few runaway fits); coverage = "
+                     "fraction of runs whose estimate ± 1.96 standard errors covers the Monte "
+                     "Carlo mean (95 for honest error bars, the bias apart). A quantity whose "
+                     "runs form several clusters shows the cluster sizes instead of a mean "
+                     "(bench/score/stats.py). J / truth J: the identified LOES's MIL-STD-1797A "
+                     "mismatch against the plant's response over the truth's band, divided by "
+                     "the truth's own J (1 = as good a match as the best LOES)."),
            *_errorbar_blocks(doc), *_severity_blocks(doc)]
     infos = [(case_name(c), c.get("plant_info") or {}) for c in doc["cases"]]
     infos = [(label, i) for label, i in infos if i]
@@ -166,8 +223,8 @@ ERROR_BAR_RANGE = (0.8, 1.25)  # issue 3: an honest error bar is within this of 
 
 
 def _errorbar_blocks(doc) -> list:
-    """Per case and parameter: error-bar ratio, bias in its standard errors, CRLB efficiency."""
-    short = {k: QUANTITIES[k].short for k in STAT_KEYS}
+    """Per case and parameter: error-bar ratio, bias in its standard errors, CRLB efficiency;
+    then the robust figures and the clusters."""
     out = [Heading(2, "Error bars and efficiency"),
            Paragraph(spans(
                "Per parameter: error-bar ratio r = Monte Carlo std / mean reported standard "
@@ -177,25 +234,74 @@ def _errorbar_blocks(doc) -> list:
                "the identifier's band (the information a band-limited fit has to work with; a "
                "zoom transform on a finer grid also sees a little leakage from outside the band, "
                "so e_band may slightly exceed 1; ", code("bench/score/crlb.py"), ")."))]
-    rows = []
     inside = total = 0
-    for c in doc["cases"]:
-        cells = []
-        for key in short:
-            st = c["stats"][key]
-            r = st.get("error_bar_ratio")
-            if r is not None and st.get("std"):
-                total += 1
-                inside += ERROR_BAR_RANGE[0] <= r <= ERROR_BAR_RANGE[1]
-            cells.append(f"{_num(r, '.2f')} / {_num(st.get('bias_in_se'), '+.1f')} / "
-                         f"{_num(st.get('efficiency'), '.2f')} / "
-                         f"{_num(st.get('band_efficiency'), '.2f')}")
-        rows.append([case_name(c), *cells])
-    out.append(Table(["case", *(f"{v} r / b / e / e_band" for v in short.values())], rows))
+    robust_tables, flagged = [], []
+    for form, cases in _by_form(doc["cases"]):
+        short = {k: QUANTITIES[k].short for k in form.scored_names}
+        rows, robust_rows = [], []
+        for c in cases:
+            cells, robust = [], []
+            for key in short:
+                st = c["stats"][key]
+                r = st.get("error_bar_ratio")
+                if r is not None and st.get("std"):
+                    total += 1
+                    inside += ERROR_BAR_RANGE[0] <= r <= ERROR_BAR_RANGE[1]
+                cells.append(f"{_num(r, '.2f')} / {_num(st.get('bias_in_se'), '+.1f')} / "
+                             f"{_num(st.get('efficiency'), '.2f')} / "
+                             f"{_num(st.get('band_efficiency'), '.2f')}")
+                cov = st.get("coverage_95")
+                robust.append(f"{_num(r, '.2f')} / {_num(st.get('error_bar_ratio_robust'), '.2f')}"
+                              f" / {_num(None if cov is None else 100 * cov, '.0f')}"
+                              + (f" / clusters {st['clusters']}" if st.get("clusters") else ""))
+                if st.get("clusters"):
+                    flagged.append(f"{case_name(c)}: {short[key]} {st['clusters']}")
+            rows.append([case_name(c), *cells])
+            robust_rows.append([case_name(c), *robust])
+        out.append(Table(["case", *(f"{v} r / b / e / e_band" for v in short.values())], rows))
+        robust_tables.append(Table(["case", *(f"{v} r / r_robust / cov. %"
+                                              for v in short.values())], robust_rows))
     if total:
         out.append(Paragraph(f"Error-bar ratios within [{ERROR_BAR_RANGE[0]}, "
                              f"{ERROR_BAR_RANGE[1]}]: {inside} of {total} (cases with scatter)."))
+    out += [Heading(3, "Robust honesty figures"),
+            Paragraph(spans(
+                "Per parameter: r = std / mean reported standard error; r_robust = 1.4826 x "
+                "median absolute deviation / median reported standard error; cov. = per cent of "
+                "runs whose estimate ± 1.96 standard errors covers the Monte Carlo mean; where "
+                "the estimates form several clusters (a gap wider than 4 robust stds of the "
+                "groups it parts, each at least 10 % of the runs and 10 runs; ",
+                code("bench/score/stats.py"), "), their sizes.")),
+            *robust_tables,
+            Paragraph("Cases with clustered estimates (not summarised by one mean): "
+                      + ("; ".join(flagged) if flagged else "none") + ".")]
     return out
+
+
+def lateral_blocks(doc, evaluation) -> list:
+    """MIL-F-8785C lateral-directional Levels of the cases whose form has lateral inputs
+    (``bench.score.fq.lateral_levels``): the truth's Level per criterion and the share of runs
+    at each Level; empty when no case has them."""
+    rows = []
+    for c, ev in zip(doc["cases"], evaluation, strict=True):
+        lat = ev.get("lateral") or {}
+        if not lat.get("level_fractions"):
+            continue
+        fr = lat["level_fractions"]
+        criteria = ", ".join(f"{k} {v}" for k, v in lat["truth"]["criteria"].items())
+        rows.append([case_name(c), f"{lat['category']} / {lat['class']}",
+                     f"{lat['truth']['level']} ({criteria})",
+                     *(f"{100 * fr[k]:.0f}" for k in ("1", "2", "3", "4", "no_fit"))])
+    if not rows:
+        return []
+    return [Heading(2, "Flying qualities, lateral-directional (MIL-F-8785C)"),
+            Paragraph(spans("Levels of the roll mode (T_R, 3.3.1.2 Table VII), roll time delay "
+                            "(3.5.3) and Dutch roll (zeta_d, omega_d, zeta_d omega_d, 3.3.1.1 "
+                            "Table VI) of MIL-F-8785C, as MIL-STD-1797A 4.5 and 4.6 use them (",
+                            code("bench/score/lateral.py"), "): the truth LOES's, and the per "
+                            "cent of runs at each Level (no fit: not converged or not finite).")),
+            Table(["case", "category / class", "truth Level (criteria)", "Level 1 %",
+                   "Level 2 %", "Level 3 %", "Level 4 %", "no fit %"], rows)]
 
 
 # --- turbulence ------------------------------------------------------------------------------
@@ -226,7 +332,7 @@ def _severity_blocks(doc) -> list:
         rest = {k: v for k, v in c["params"].items()
                 if k not in (_SEVERITY, "identify.method")}
         groups.setdefault(", ".join(f"{k}={v}" for k, v in rest.items()) or "base", []).append(c)
-    keys = TABLE2_KEYS
+    keys = forms.of(cases[0]["truth"]).headline_names
     head = ["method", "severity", "runs (conv.)",
             *(f"{QUANTITIES[k].label} std / bias" for k in keys),
             *(f"{QUANTITIES[k].short} median (IQR)" for k in keys),
@@ -333,10 +439,9 @@ def _claims(idx, excitations, levels, paper_reference=True):
         for lev in levels:
             a, b = idx.get((exc, lev, _PROPOSED)), idx.get((exc, lev, _TRADITIONAL))
             if a and b and lev > 0:
-                ra = np.sqrt(sum((a["stats"][k]["rmse"] / a["truth"][k]) ** 2
-                                 for k in TABLE2_KEYS))
-                rb = np.sqrt(sum((b["stats"][k]["rmse"] / b["truth"][k]) ** 2
-                                 for k in TABLE2_KEYS))
+                keys = forms.of(a["truth"]).headline_names
+                ra = np.sqrt(sum((a["stats"][k]["rmse"] / a["truth"][k]) ** 2 for k in keys))
+                rb = np.sqrt(sum((b["stats"][k]["rmse"] / b["truth"][k]) ** 2 for k in keys))
                 rm.append(f"{lev:.0%}: {rb / ra:.1f}x")
         if rm:
             lines.append(f"{exc}: combined relative RMSE against the MIL-STD truth, fft-ls / "
@@ -367,6 +472,7 @@ def _table2(doc, title, paper_reference=True) -> tuple[list, list[dict], dict]:
     for exc in excitations:
         any_case = next(c for k, c in idx.items() if k[0] == exc)
         t, cl = any_case["truth"], any_case["truth_complex_ls"]
+        form = forms.of(t)
         out += [Heading(2, f"Input: {exc}"),
                 Paragraph(f"Truth (MIL-STD-1797A best match, {t.get('points')} log-spaced points "
                           f"over {t.get('band_rad_s')} rad/s, J = {t['cost']:.2f}): zeta "
@@ -388,7 +494,7 @@ def _table2(doc, title, paper_reference=True) -> tuple[list, list[dict], dict]:
             a, b = idx.get((exc, lev, _PROPOSED)), idx.get((exc, lev, _TRADITIONAL))
             cells = [f"{lev:.0%}"]
             for c in (a, b):
-                for key in TABLE2_KEYS:
+                for key in form.headline_names:
                     cells.append(_fmt(c["stats"][key], key) if c else "n/a")
             if paper and lev in PAPER_TABLE2:
                 pp, pt = PAPER_TABLE2[lev]
@@ -400,7 +506,7 @@ def _table2(doc, title, paper_reference=True) -> tuple[list, list[dict], dict]:
                 if c:
                     row = {"input": exc, "noise_level": lev, "method": m, "runs": c["runs"],
                            "converged": c["converged"]}
-                    for key in STAT_KEYS:
+                    for key in form.scored_names:
                         for f in ("mean", "std", "median", "iqr", "bias", "rmse",
                                   "error_bar_ratio"):
                             row[f"{key}_{f}"] = c["stats"][key].get(f)
@@ -410,7 +516,7 @@ def _table2(doc, title, paper_reference=True) -> tuple[list, list[dict], dict]:
         for lev in levels:
             cells = [f"{lev:.0%}"]
             for c in (idx.get((exc, lev, _PROPOSED)), idx.get((exc, lev, _TRADITIONAL))):
-                for key in TABLE2_KEYS:
+                for key in form.headline_names:
                     cells.append(_fmt_median(c["stats"][key], key) if c else "n/a")
             median_rows.append(cells)
         conv = [f"{m} at {lev:.0%}: {c['converged']}/{c['runs']}"
@@ -500,11 +606,11 @@ def _time_histories(store, doc, out_dir) -> list[Path]:
     return save_figure(fig, out_dir, "time_histories", tight=True)
 
 
-def _median_theta(runs):
+def _median_theta(runs, form):
     ok = [r for r in runs if r["converged"] and r["estimate"]]
     if not ok:
         return None
-    return np.median(np.array([[r["estimate"][k] for k in loes.PARAMS] for r in ok]), axis=0)
+    return np.median(np.array([[r["estimate"][k] for k in form.params] for r in ok]), axis=0)
 
 
 def _bode(store, doc, out_dir) -> list[Path]:
@@ -516,8 +622,9 @@ def _bode(store, doc, out_dir) -> list[Path]:
     if arr is None:
         return []
     w = arr["omega_rad_s"]
-    h = arr["re"] + 1j * arr["im"]
-    truth = np.array([cases[0]["truth"][k] for k in loes.PARAMS])
+    h = np.atleast_2d(arr["re"] + 1j * arr["im"])[0]  # the form's first output
+    form = forms.of(cases[0]["truth"])
+    truth = np.array([cases[0]["truth"][k] for k in form.params])
     fig, (ax_g, ax_p) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
 
     def draw(g, label, **kw):
@@ -525,15 +632,16 @@ def _bode(store, doc, out_dir) -> list[Path]:
         ax_p.semilogx(w, np.degrees(np.unwrap(np.angle(g))), **kw)
 
     draw(h, "high-order plant", color="k", lw=2)
-    draw(loes.response(truth, w), "truth LOES (MIL-STD-1797A)", color="C2", ls="--")
+    draw(form.response(truth, w)[0], "truth LOES (MIL-STD-1797A)", color="C2", ls="--")
     hi = max(float(c["params"].get("noise.level", 0.0)) for c in cases)
     for c in cases:
         if float(c["params"].get("noise.level", 0.0)) != hi:
             continue
-        theta = _median_theta(store.runs(c["case_index"]))
-        if theta is not None:
+        c_form = forms.of(c["truth"])
+        theta = _median_theta(store.runs(c["case_index"]), c_form)
+        if theta is not None and c_form is form:
             label = f"{case_name(c)} (median)"
-            draw(loes.response(theta, w), label, lw=1)
+            draw(form.response(theta, w)[0], label, lw=1)
     ax_g.set_ylabel("gain (dB)")
     ax_p.set_ylabel("phase (deg)")
     ax_p.set_xlabel("frequency (rad/s)")
@@ -553,11 +661,11 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
     written = []
     table = league(store, doc)
     comparison = league_blocks(table)
-    main = _summary_blocks(doc, title) + comparison
     from bench.report.page import level_blocks
     from bench.score import fq
 
     evaluation = fq.evaluate_study(store)
+    main = _summary_blocks(doc, title) + comparison + lateral_blocks(doc, evaluation)
     p = out_dir / "summary.md"
     p.write_text(to_markdown(main + level_blocks(evaluation)))  # the HTML has them as tables
     written.append(p)

@@ -37,8 +37,9 @@ from collections import Counter
 
 import numpy as np
 
-from bench import loes
+from bench import forms, loes
 from bench.score import bandwidth
+from bench.score import lateral as lateral_mod
 from bench.score import n_alpha as n_alpha_mod
 from bench.score.verdict import (
     ENVELOPE_BAND_RAD_S,
@@ -172,12 +173,57 @@ def evaluate_case(store, case: dict) -> dict:
     fc = (case.get("info") or {}).get("flight_condition")
     reason = _unusable_flight_condition(fc)
     out["flight_condition"] = fc
+    form = forms.of(case["truth"])
+    if not set(loes.PARAMS) <= set(form.params):  # no pitch LOES: the lateral criteria judge it
+        out["skipped"] = (f"form {form.name!r} has no pitch LOES (MIL-STD-1797A 4.2.1 judges "
+                          "q/Fes); its MIL-F-8785C lateral Levels are under \"lateral\"")
+        out["lateral"] = lateral_levels(case, runs, fc, form)
+        out["fit"] = {"skipped": out["skipped"]}
+        out["pitch_criteria"] = None
+        return out
     out["skipped"] = reason
     if reason is None:
         out.update(_verdicts(case, runs, fc))
     out["fit"] = _fit(store, case, converged)
     out["pitch_criteria"] = pitch_criteria(store, case, converged)
     return out
+
+
+def lateral_levels(case: dict, runs: list[dict], fc: dict | None, form) -> dict:
+    """MIL-F-8785C lateral-directional Levels (:func:`bench.score.lateral.lateral_verdict`) of
+    the truth and of every converged run of a case whose form gives lateral inputs (roll mode
+    ``t_r_s``, ``tau_p_s``; Dutch roll ``zeta_d``, ``omega_d_rad_s``): ``truth`` (Level and
+    criteria), ``level_fractions`` over all runs (``no_fit`` for runs without a Level), and
+    ``criteria_fractions``; or ``{"skipped": reason}``."""
+    inputs = [k for k in lateral_mod.INPUTS if k in form.scored_names]
+    if not inputs:
+        return {"skipped": f"form {form.name!r} gives no MIL-F-8785C lateral input"}
+    fc = fc or {}
+    category, cls = fc.get("category"), aircraft_class(fc)
+
+    def judge_lateral(values):
+        given = {k: values.get(k) for k in inputs}
+        if not all(_finite(v) for v in given.values()):
+            return None
+        try:
+            return lateral_mod.lateral_verdict(category, cls, **given)
+        except VerdictInputError:
+            return None
+
+    try:
+        truth = lateral_mod.lateral_verdict(category, cls, **{k: case["truth"][k]
+                                                              for k in inputs})
+    except VerdictInputError as exc:
+        return {"skipped": str(exc)}
+    judged = [v for v in (judge_lateral(r["estimate"]) for r in runs if r["converged"]) if v]
+    names = list(truth.criteria)
+    return {"source": "MIL-F-8785C 3.3.1.1 Table VI, 3.3.1.2 Table VII, 3.5.3",
+            "category": truth.category, "class": truth.aircraft_class,
+            "truth": {"level": truth.level, "criteria": dict(truth.criteria)},
+            "judged": len(judged), "no_fit": len(runs) - len(judged),
+            "level_fractions": _shares([v.level for v in judged], len(runs)),
+            "criteria_fractions": {c: _shares([v.criteria[c] for v in judged], len(runs))
+                                   for c in names}}
 
 
 def pitch_criteria(store, case: dict, converged: list[dict]) -> dict:

@@ -21,7 +21,7 @@ STAT_KEYS = forms.get(forms.DEFAULT_FORM).scored_names
 TABLE2_KEYS = forms.get(forms.DEFAULT_FORM).headline_names
 
 MAD_TO_STD = 1.4826  # 1 / Phi^-1(3/4): the median absolute deviation of a normal is 0.6745 sigma
-COVERAGE_Z = 1.959964  # two-sided 95 % normal quantile
+COVERAGE_Z = 1.96  # two-sided 95 % normal quantile (as the league's)
 # clusters (:func:`clusters`): a gap wider than CLUSTER_GAP robust stds of the groups it parts,
 # each group at least CLUSTER_MIN_FRACTION of the runs and CLUSTER_MIN_SIZE runs
 CLUSTER_GAP = 4.0
