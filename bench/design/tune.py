@@ -80,7 +80,7 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
-from bench import loes, plants
+from bench import forms, loes, plants
 from bench import scenario as scenario_mod
 from bench.errors import BenchError, ScenarioError
 from bench.identify import czt_eem_oem
@@ -92,7 +92,7 @@ from bench.report.labels import QUANTITIES
 from bench.score import fq
 from bench.score.level_uncertainty import level_probabilities
 from bench.score.n_alpha import flight_condition_doc
-from bench.score.stats import STAT_KEYS, TABLE2_KEYS, case_stats
+from bench.score.stats import case_stats
 from bench.study.harness import run_one
 from bench.study.prepare import prepare
 
@@ -116,7 +116,7 @@ LIMIT_RTOL = 1e-6
 MAX_CANDIDATES = 500
 TAU_SCALE_S = 0.02
 LEVEL_DRAWS = 2000
-ERROR_KEYS = TABLE2_KEYS
+ERROR_KEYS = forms.get(forms.DEFAULT_FORM).headline_names  # the q form's objective, by default
 _WEIGHT_NAMES = {"zeta": "zeta", "omega": "omega_rad_s", "omega_rad_s": "omega_rad_s",
                  "tau": "tau_s", "tau_s": "tau_s"}
 _TABLES = ("plant", "input", "record", "noise", "identify", "truth")
@@ -128,9 +128,9 @@ _TABLES = ("plant", "input", "record", "noise", "identify", "truth")
 class Prediction:
     """Predicted accuracy of czt-eem-oem on one case, and what the constraints look at."""
 
-    theta: np.ndarray            # noise-free estimate [b1, b0, a1, a0, tau_s]
-    cov: np.ndarray              # predicted 5 x 5 covariance
-    std: dict                    # zeta, omega_rad_s, tau_s, inv_t_theta2_rad_s
+    theta: np.ndarray            # noise-free estimate (the form's parameters)
+    cov: np.ndarray              # predicted covariance of theta
+    std: dict                    # every parameter and derived quantity of the form
     bias: dict                   # noise-free estimate minus truth
     truth: dict                  # the case's truth (prepare), derived quantities included
     noise_std: float
@@ -140,14 +140,15 @@ class Prediction:
     relative_peak_factor: float
     limit_fraction: float | None
     excursions: dict = field(default_factory=dict)   # LIMITS name -> peak excursion
+    form: str = forms.DEFAULT_FORM
 
     def error(self, key) -> float:
         return math.hypot(self.bias[key], self.std[key])
 
     def to_dict(self) -> dict:
         return {"std": dict(self.std), "bias": dict(self.bias),
-                "estimate_noise_free": dict(zip(loes.PARAMS, map(float, self.theta),
-                                                strict=True)),
+                "estimate_noise_free": dict(zip(forms.get(self.form).params,
+                                                map(float, self.theta), strict=True)),
                 "noise_std": self.noise_std, "output_rms": self.output_rms,
                 "excursions": dict(self.excursions)}
 
@@ -206,25 +207,17 @@ def predict(case, base_dir: Path, prep=None) -> Prediction:
     settings = case.settings
     omega = uniform_grid(settings.band_rad_s, settings.points)
     est = czt_eem_oem.identify(record, settings)
-    theta = np.asarray(est.theta, dtype=float)
-    t_end = None
-    if est.extra.get("end_terms"):
-        t_end = record.dt * (len(record.time_s) - 1)
-        theta = np.concatenate([theta, est.extra["end_term_values"]])
     u, _ = record_transforms(record, omega)
-    _, jac = czt_eem_oem._model(theta, omega, u, t_end)
-    jr = np.concatenate([jac.real, jac.imag], axis=0)
-    a_inv = np.linalg.pinv(jr.T @ jr)
     kernel = czt_eem_oem.noise_kernel(len(record.outputs), record.dt, omega)
     sigma = noise_std(case, clean.outputs)
-    cov = (sigma * record.dt) ** 2 * a_inv @ (jr.T @ kernel @ jr) @ a_inv
-    cov5 = cov[:5, :5]
-    std = loes.derived_std(theta[:5], cov5)
-    std["tau_s"] = float(np.sqrt(max(cov5[4, 4], 0.0)))
+    form = forms.get(est.form)
+    theta, cov, std = (_q_covariance(est, record, omega, u, kernel, sigma)
+                       if settings.form == forms.DEFAULT_FORM and record.n_outputs == 1 else
+                       _form_covariance(form, est, omega, u, kernel, sigma, record.dt))
     truth = prep.truth.to_dict()
     params = est.params
-    bias = {k: params[k] - truth[k] for k in STAT_KEYS}
-    return Prediction(theta=theta[:5], cov=cov5, std=std, bias=bias, truth=truth,
+    bias = {k: params[k] - truth[k] for k in form.scored_names}
+    return Prediction(theta=theta, cov=cov, std=std, bias=bias, truth=truth, form=form.name,
                       noise_std=sigma, output_rms=_rms(clean.outputs),
                       input_peak=float(np.max(np.abs(clean.inputs))),
                       input_rms=_rms(clean.inputs),
@@ -232,6 +225,41 @@ def predict(case, base_dir: Path, prep=None) -> Prediction:
                       limit_fraction=limit_fraction(clean.info),
                       excursions=excursions(clean, record.dt,
                                             plants.kind(case.plant["kind"]).channels))
+
+
+def _q_covariance(est, record, omega, u, kernel, sigma):
+    """The q form's predicted covariance: czt-eem-oem's own model (its end terms included)."""
+    theta = np.asarray(est.theta, dtype=float)
+    t_end = None
+    if est.extra.get("end_terms"):
+        t_end = record.dt * (len(record.time_s) - 1)
+        theta = np.concatenate([theta, est.extra["end_term_values"]])
+    _, jac = czt_eem_oem._model(theta, omega, u, t_end)
+    jr = np.concatenate([jac.real, jac.imag], axis=0)
+    a_inv = np.linalg.pinv(jr.T @ jr)
+    cov = (sigma * record.dt) ** 2 * a_inv @ (jr.T @ kernel @ jr) @ a_inv
+    cov5 = cov[:5, :5]
+    std = loes.derived_std(theta[:5], cov5)
+    std["tau_s"] = float(np.sqrt(max(cov5[4, 4], 0.0)))
+    return theta[:5], cov5, std
+
+
+def _form_covariance(form, est, omega, u, kernel, sigma, dt):
+    """Any single-output form's predicted covariance: the output error's sandwich
+    ``(sigma dt)^2 A^-1 J^T K J A^-1`` with ``J = dG/dtheta U`` at the noise-free fit."""
+    theta = np.asarray(est.theta, dtype=float)
+    if form.n_outputs != 1:
+        raise ScenarioError(f"tune: form {form.name!r} has {form.n_outputs} outputs; the "
+                            "prediction is for single-output forms")
+    _, dg = form.sensitivities(theta, omega)
+    jac = dg[0] * u[:, None]
+    jr = np.concatenate([jac.real, jac.imag], axis=0)
+    a_inv = np.linalg.pinv(jr.T @ jr)
+    cov = (sigma * dt) ** 2 * a_inv @ (jr.T @ kernel @ jr) @ a_inv
+    std = dict(zip(form.params, (float(x) for x in np.sqrt(np.clip(np.diag(cov), 0, None))),
+                   strict=True))
+    std.update(form.derived_std(theta, cov))
+    return theta, cov, std
 
 
 def _active_rpf(u) -> float:
@@ -242,18 +270,23 @@ def _active_rpf(u) -> float:
 
 # --- objectives ------------------------------------------------------------------------------
 
-def parse_objective(text: str) -> tuple[str, dict]:
-    """``"relative-error[:zeta=W,omega=W,tau=W]"`` or ``"level-probability"`` -> (name, weights)."""
+def parse_objective(text: str, keys=ERROR_KEYS) -> tuple[str, dict]:
+    """``"relative-error[:zeta=W,omega=W,tau=W]"`` or ``"level-probability"`` -> (name, weights).
+
+    ``keys`` are the quantities of the objective: the form's headline ones (the q form's zeta,
+    omega, tau by default); a weight names one of them (the q form's also by its short name)."""
     name, _, rest = text.partition(":")
     if name not in OBJECTIVES:
         raise ScenarioError(f"--objective {text!r}: must be one of {', '.join(OBJECTIVES)}")
-    weights = dict.fromkeys(ERROR_KEYS, 1.0)
+    weights = dict.fromkeys(keys, 1.0)
+    names = {**{k: k for k in keys}, **{a: k for a, k in _WEIGHT_NAMES.items() if k in keys}}
     for item in filter(None, rest.split(",")):
         key, _, value = item.partition("=")
-        if key.strip() not in _WEIGHT_NAMES:
-            raise ScenarioError(f"--objective {text!r}: weight {key!r} must be zeta, omega or tau")
+        if key.strip() not in names:
+            raise ScenarioError(f"--objective {text!r}: weight {key!r} must be one of "
+                                f"{', '.join(dict.fromkeys(names))}")
         try:
-            weights[_WEIGHT_NAMES[key.strip()]] = float(value)
+            weights[names[key.strip()]] = float(value)
         except ValueError:
             raise ScenarioError(f"--objective {text!r}: weight {key!r} must be a number, "
                                 f"got {value!r}") from None
@@ -264,7 +297,7 @@ def parse_objective(text: str) -> tuple[str, dict]:
 
 def _scale(key, truth) -> float:
     x = abs(truth[key])
-    return max(x, TAU_SCALE_S) if key == "tau_s" else x
+    return max(x, TAU_SCALE_S) if key.startswith("tau_") else x  # a delay may be 0
 
 
 def relative_error(errors: dict, truth: dict, weights: dict) -> float:
@@ -310,7 +343,8 @@ def _mc_level_probability(runs, truth, fc) -> float:
     true_level = level_of(truth, fc)
     ok = [r for r in runs if r["converged"]]
     hits = sum(level_of(r["estimate"], fc) == true_level for r in ok
-               if all(r["estimate"].get(k) is not None for k in STAT_KEYS))
+               if all(r["estimate"].get(k) is not None
+                      for k in forms.get(forms.DEFAULT_FORM).scored_names))
     return hits / len(runs) if runs else float("nan")
 
 
@@ -498,9 +532,9 @@ def _violations(cand, constraints, limits) -> list[str]:
 def _predicted_objective(cand, name, weights):
     pred = cand.prediction
     if name == "relative-std":
-        errors = {k: pred.std[k] for k in ERROR_KEYS}
+        errors = {k: pred.std[k] for k in weights}
     else:
-        errors = {k: pred.error(k) for k in ERROR_KEYS}
+        errors = {k: pred.error(k) for k in weights}
     rel = relative_error(errors, pred.truth, weights)
     if name == "level-probability":
         fc = flight_condition_doc(cand.prep.plant)
@@ -514,22 +548,22 @@ def _monte_carlo(sc, cand, seeds, name, weights) -> dict:
     stats = case_stats(runs, truth)
     which = "std" if name == "relative-std" else "rmse"
     errors = {k: stats[k][which] if stats[k][which] is not None else math.inf
-              for k in ERROR_KEYS}
+              for k in weights}
     rel = relative_error(errors, truth, weights)
     level_p = None
     if name == "level-probability":
         level_p = _mc_level_probability(runs, truth, flight_condition_doc(cand.prep.plant))
     split = None
-    if all(stats[k]["bias"] is not None and stats[k]["std"] is not None for k in ERROR_KEYS):
-        split = error_split({k: stats[k]["bias"] for k in ERROR_KEYS},
-                            {k: stats[k]["std"] for k in ERROR_KEYS}, truth, weights)
+    if all(stats[k]["bias"] is not None and stats[k]["std"] is not None for k in weights):
+        split = error_split({k: stats[k]["bias"] for k in weights},
+                            {k: stats[k]["std"] for k in weights}, truth, weights)
     return {"objective": 1.0 - level_p if level_p is not None else rel, "relative_error": rel,
             "relative_error_split": split,
             "level_probability": level_p, "runs": len(runs),
             "converged": sum(r["converged"] for r in runs),
             "method": cand.case.identify["method"],
             "stats": {k: {s: stats[k].get(s) for s in ("mean", "std", "bias", "rmse", "n")}
-                      for k in ERROR_KEYS}}
+                      for k in weights}}
 
 
 def _rank_key(c: _Candidate):
@@ -622,9 +656,10 @@ def tune(scenario_path, vary: list[str], objective: str = "relative-error",
     given = {"stick": max_amplitude, "q": max_q, "theta": max_theta, "alpha": max_alpha,
              "nz": max_nz}
     _check_options(vary, mc_seeds, top, noise_model, scaling, given)
-    name, weights = parse_objective(objective)
-    grid = _grid([parse_vary(v) for v in vary])
     sc = scenario_mod.load(scenario_path)
+    form = forms.get(sc.cases[0].identify.get("form", forms.DEFAULT_FORM))
+    name, weights = parse_objective(objective, form.headline_names)
+    grid = _grid([parse_vary(v) for v in vary])
     base = _build(sc, {})
     if base.prediction is None:
         raise ScenarioError(f"{sc.path}: the scenario's own input cannot be simulated and "
@@ -689,13 +724,23 @@ def _label(params) -> str:
     return ", ".join(f"{k}={v}" for k, v in params.items())
 
 
+def _mode_frequency(truth: dict) -> float | None:
+    """The frequency the input's rule of thumb is written for: the short period's (q forms),
+    the Dutch roll's, or the roll mode's 1/T_R, whichever the truth's form has."""
+    for key in ("omega_rad_s", "omega_d_rad_s"):
+        if truth.get(key):
+            return float(truth[key])
+    return 1.0 / truth["t_r_s"] if truth.get("t_r_s") else None
+
+
 def _rule_of_thumb(sc, candidates) -> dict | None:
     kind = sc.raw.get("input", {}).get("kind")
     truth = next((c.prediction.truth for c in candidates if c.prediction), None)
-    if kind not in RULES_OF_THUMB or truth is None:
+    omega = _mode_frequency(truth) if truth is not None else None
+    if kind not in RULES_OF_THUMB or omega is None:
         return None
-    return {"input.kind": kind, "omega_rad_s": truth["omega_rad_s"],
-            "input.pulse_s": rule_of_thumb_pulse_s(kind, truth["omega_rad_s"]),
+    return {"input.kind": kind, "omega_rad_s": omega,
+            "input.pulse_s": rule_of_thumb_pulse_s(kind, omega),
             "rule": f"pulse_s = {RULES_OF_THUMB[kind]} / omega (bench.inputs)"}
 
 
@@ -768,8 +813,9 @@ def format_table(doc: dict, rows: int = 15, markdown: bool = False) -> str:
     ``bias``/``var`` split the predicted relative error (:func:`error_split`); ``binding`` is the
     limit that sets each candidate's amplitude."""
     keys = list(doc["candidates"][0]["params"]) if doc["candidates"] else []
+    scored = list(doc.get("weights") or ERROR_KEYS)
     head = ["rank", *keys, "amplitude", "binding", "objective", "predicted", "bias", "var", "MC",
-            *(f"se {QUANTITIES[k].short}" for k in ERROR_KEYS), "feasible"]
+            *(f"se {QUANTITIES[k].short}" for k in scored), "feasible"]
     lines = []
     for i, c in enumerate(doc["candidates"][:rows], 1):
         pred = c.get("predicted") or {}
@@ -780,7 +826,7 @@ def format_table(doc: dict, rows: int = 15, markdown: bool = False) -> str:
                       c.get("binding_limit") or "-", _fmt(c["objective"]),
                       _fmt(c["objective_predicted"]), _fmt(split.get("bias")),
                       _fmt(split.get("variance")), _fmt(mc["objective"]) if mc else "-",
-                      *(_fmt(std.get(k), ".5f") for k in ERROR_KEYS),
+                      *(_fmt(std.get(k), ".5f") for k in scored),
                       "yes" if c["feasible"] else "no: " + "; ".join(
                           c["violations"] or [c["error"] or ""])])
     if markdown:

@@ -40,8 +40,9 @@ from pathlib import Path
 
 from scipy import stats as st
 
+from bench import forms
 from bench.errors import BenchError
-from bench.score.stats import STAT_KEYS, std_rel_se
+from bench.score.stats import std_rel_se
 
 __all__ = ["GateError", "compare", "baseline_document", "load_result", "load_baseline",
            "check_document", "format_table", "ALPHA", "REL_FLOOR"]
@@ -98,16 +99,22 @@ def check_document(doc, path, what: str) -> None:
                 bad(f"cases[{i}].{field}", "must be an integer >= 0")
         if c["converged"] > c["runs"]:
             bad(f"cases[{i}].converged", f"must be at most runs ({c['runs']})")
-        stats = c.get("stats")
-        if not isinstance(stats, dict) or not all(isinstance(stats.get(k), dict)
-                                                  for k in STAT_KEYS):
-            bad(f"cases[{i}].stats", f"must hold an object for each of {', '.join(STAT_KEYS)}")
-        for key in STAT_KEYS:
+        stats, keys = c.get("stats"), quantities(c)
+        if not isinstance(stats, dict) or not all(isinstance(stats.get(k), dict) for k in keys):
+            bad(f"cases[{i}].stats", f"must hold an object for each of {', '.join(keys)}")
+        for key in keys:
             for field in _STAT_FIELDS:
                 value = stats[key].get(field)
                 if value is not None and (isinstance(value, bool)
                                           or not isinstance(value, int | float)):
                     bad(f"cases[{i}].stats.{key}.{field}", "must be a number or null")
+
+
+def quantities(case: dict) -> tuple[str, ...]:
+    """What the gate compares of a case: its form's scored quantities (``bench.forms``; the
+    form a result's truth or a baseline's case names, the q form where none is named)."""
+    truth = case.get("truth") if isinstance(case.get("truth"), dict) else {}
+    return forms.of({"form": case.get("form") or truth.get("form")}).scored_names
 
 
 # the statistics the gate reads (and a baseline holds) per parameter
@@ -118,9 +125,11 @@ def baseline_document(result: dict) -> dict:
     """The part of a result the gate compares (what a baseline file holds)."""
     cases = []
     for c in result["cases"]:
-        cases.append({"params": c["params"], "runs": c["runs"], "converged": c["converged"],
+        form = (c.get("truth") or {}).get("form")
+        cases.append({"params": c["params"], **({"form": form} if form else {}),
+                      "runs": c["runs"], "converged": c["converged"],
                       "stats": {k: {f: c["stats"][k].get(f) for f in _STAT_FIELDS}
-                                for k in STAT_KEYS}})
+                                for k in quantities(c)}})
     return {"schema_version": result["schema_version"], "scenario": result["scenario"],
             "scenario_digest": result["scenario_digest"], "seeds": result.get("seeds"),
             "tolerance": {"alpha": ALPHA, "rel_floor": REL_FLOOR}, "cases": cases}
@@ -259,7 +268,7 @@ def _case_rows(new, old, alpha) -> list[dict]:
         return [{"metric": "converged", "baseline": old["converged"], "result": 0,
                  "tolerance": 0, "p": None, "alpha": None, "verdict": "new failure"}]
     rows = [_fisher_test(new, old, alpha)]
-    for key in STAT_KEYS:
+    for key in quantities(new):
         sn, so = new["stats"].get(key, {}), old["stats"].get(key, {})
         rows += _quantity_rows(key, sn, so, sn.get("n") or new["converged"],
                                so.get("n") or old["converged"], alpha)
