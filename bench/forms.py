@@ -124,6 +124,16 @@ class Form:
     truth_criterion: str = TRUTH_CRITERION
     _derived_std: Callable | None = None  # analytic propagation where the form has one
     _residuals: Callable | None = None    # the single-output J residuals where a module owns them
+    parts: tuple[str, ...] = ()           # one single-output form per output, where composable
+    _compose: Callable | None = None      # theta of the parts' thetas -> this form's theta
+
+    def compose(self, part_thetas) -> np.ndarray | None:
+        """This form's ``theta`` from fits of its :attr:`parts` (one per output), a start for
+        its joint fit; None for a form without parts or parts without the structure."""
+        if self._compose is None or any(t is None for t in part_thetas):
+            return None
+        return np.asarray(self._compose(*[np.asarray(t, dtype=float) for t in part_thetas]),
+                          dtype=float)
 
     @property
     def scored_names(self) -> tuple[str, ...]:
@@ -397,6 +407,17 @@ def _from_lateral(nums, den, taus):
     return np.array([*roll, *nums[1], taus[1]])
 
 
+def _lateral_from_parts(p, beta):
+    """The lateral pair from a first-order roll fit ``(l_p, t_r_s, tau_p_s)`` and a Dutch-roll
+    fit ``(b1, b0, zeta_d, omega_d, tau_beta_s)``: the roll numerator's quadratic cancels the
+    Dutch roll (no dipole seen in p), the beta numerator takes the roll root,
+    ``(b1 s + b0)(s + 1/t_r)``."""
+    l_p, t_r, tau_p = p
+    b1, b0, zeta_d, omega_d, tau_beta = beta
+    return [l_p, t_r, tau_p, zeta_d, omega_d, zeta_d, omega_d, b1, b0 + b1 / t_r, b0 / t_r,
+            tau_beta]
+
+
 def _roll_polys(t):
     l_p, t_r, _, zphi, wphi, zd, wd = t[:7]
     den = _conv([1.0, 1.0 / t_r], _quadratic(zd, wd))
@@ -523,7 +544,7 @@ FORMS: dict[str, Form] = {f.name: f for f in (
           (2, 2), 3, ("tau_p_s", "tau_beta_s"),
           ("zeta_d_omega_d_rad_s", "omega_phi_over_omega_d"),
           lambda t: ([_roll_polys(t)[0], np.array([t[7], t[8], t[9]])], _roll_polys(t)[1]),
-          _from_lateral, _roll_dr_derived),
+          _from_lateral, _roll_dr_derived, parts=("p", "beta"), _compose=_lateral_from_parts),
 )}
 NAMES = tuple(FORMS)
 

@@ -306,3 +306,25 @@ def test_stacked_outputs_clear_the_residual_of_each_outputs_mismatch():
     two = czt_eem_oem._mismatch_directions(omega, np.tile(u, (2, 1)), 7)
     assert one is not None and two is not None
     assert two.shape == (2 * one.shape[0], 2 * one.shape[1])
+
+
+def test_lateral_pair_composes_its_start_from_the_p_and_beta_fits():
+    # issue 21: the lateral pair's joint fit also starts from the p and beta forms' own fits,
+    # and keeps the start whose first fit reaches the lower output-error cost
+    from bench.identify import czt_eem_oem
+    from bench.identify.base import Settings
+
+    lateral = forms.get("lateral")
+    assert lateral.parts == ("p", "beta")
+    p, beta = np.array([2.6, 0.5, 0.05]), np.array([0.4, 0.1, 0.2, 2.5, 0.06])
+    theta = lateral.compose([p, beta])
+    nums, den = lateral.polynomials(theta)
+    # p: the Dutch roll cancels; beta: (b1 s + b0)(s + 1/t_r) over the same cubic
+    np.testing.assert_allclose(forms.get("p").response(p, OMEGA)[0],
+                               lateral.response(theta, OMEGA)[0], rtol=1e-9)
+    np.testing.assert_allclose(forms.get("beta").response(beta, OMEGA)[0],
+                               lateral.response(theta, OMEGA)[1], rtol=1e-9)
+    assert lateral.compose([p, None]) is None and forms.get("q").compose([]) is None
+    record = _form_record("lateral", "3211", pulse_s=1.1)
+    start = czt_eem_oem._composed_start(lateral, record, Settings(form="lateral"))
+    assert start is not None and lateral.within_bounds(start)

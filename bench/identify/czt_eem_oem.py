@@ -621,7 +621,7 @@ def identify_form(record: Record, settings: Settings, form: forms.Form) -> Estim
     w1 = noise_kernel_factor(n, dt, omega)
     rms = np.sqrt(np.mean(record.output_columns() ** 2, axis=1))
     weights = 1.0 / scales
-    theta = theta0
+    theta = _best_start(form, record, settings, u, ys, omega, theta0, weights)
     for _ in range(3):  # fit, noise std per output from its residual, refit with 1/std weights
         theta, iters, converged, reason = form_oem(form, u, ys, omega, theta, weights,
                                                    settings.tau_max_s, settings.max_iter)
@@ -648,6 +648,37 @@ def identify_form(record: Record, settings: Settings, form: forms.Form) -> Estim
     return Estimate(method=NAME, theta=theta, std_theta=std, cov=cov, cost=cost,
                     iterations=iters, converged=converged, reason=reason,
                     band_rad_s=tuple(settings.band_rad_s), extra=extra, form=form.name)
+
+
+def _best_start(form, record, settings, u, ys, omega, theta0, weights):
+    """The start of the joint fit: ``theta0`` (the equation error's), or for a form composed of
+    single-output parts (``Form.parts``: the lateral pair of p and beta) whichever of it and the
+    composition of the parts' own fits (each part by :func:`identify_form` on its output) the
+    form's output-error cost, after a first fit from each, finds lower."""
+    composed = _composed_start(form, record, settings)
+    if composed is None:
+        return theta0
+    best, best_cost = theta0, np.inf
+    for start in (theta0, composed):
+        theta, *_ = form_oem(form, u, ys, omega, start, weights, settings.tau_max_s,
+                             settings.max_iter)
+        resid, _ = _weighted(form, theta, omega, u, ys, weights)
+        cost = float(np.vdot(resid, resid).real)
+        if cost < best_cost:
+            best, best_cost = theta, cost
+    return best
+
+
+def _composed_start(form, record, settings):
+    if not form.parts:
+        return None
+    thetas = []
+    for k, part in enumerate(form.parts):
+        one = Record(record.time_s, record.inputs, record.output_columns()[k], record.hold)
+        est = identify_form(one, dataclasses.replace(settings, form=part), forms.get(part))
+        thetas.append(est.theta if est.converged and np.all(np.isfinite(est.theta)) else None)
+    theta = form.compose(thetas)
+    return theta if theta is not None and form.within_bounds(theta) else None
 
 
 def _output_noise(form, theta, omega, u, ys, w1, dt):
