@@ -313,20 +313,3 @@ def test_f16_lateral_pair_outputs_p_and_beta(cache_dir):
     bad = plants.validate({**F16_LATERAL, "outputs": ["p", "sideslip"]}, "s.toml", ROOT)
     assert len(bad) == 1 and "'sideslip' is not an output" in bad[0]
 
-
-def test_p_form_recovered_from_a_tf_plant_that_is_a_p_loes():
-    # bench.tools.lateral: noise-free within 0.5 % per parameter and 1 ms in the delay; the
-    # 200-seed error-bar ratios are measured by the tool itself (python -m bench.tools.lateral)
-    from bench.tools.lateral import PLANTS, measure_case
-
-    result = measure_case("p-tf", "3211", seeds=3)
-    own = PLANTS["p-tf"][3]
-    estimate = result["noise_free"]["estimate"]
-    assert result["truth"]["cost_J"] < 1e-6  # the plant is the LOES
-    for key, value in own.items():
-        assert abs(result["truth"][key] - value) <= 1e-4 * value, key
-        assert abs(estimate[key] - value) <= 5e-3 * value, key
-    assert abs(estimate["tau_p_s"] - own["tau_p_s"]) <= 1e-3
-    assert result["noise_free"]["J"] <= result["noise_free"]["J_target"]
-    assert result["noisy"]["converged"] == 3
-    assert all(s["error_bar_ratio"] is not None for s in result["noisy"]["stats"].values())

@@ -100,6 +100,9 @@ def _measured(rng: np.random.Generator, prep: Prepared, sim) -> Record:
                   output_names=tuple(prep.case.plant.get("outputs") or ()))
 
 
+_J_ROUNDING = 1e-9  # a MIL-STD-1797A J (dB^2 and deg^2 terms) this small is a perfect match
+
+
 def _rescaled(sensor, calm, flown):
     """``sensor`` with its relative level referred to the calm record's RMS."""
     if sensor is None or sensor.level == 0:
@@ -149,7 +152,9 @@ def run_one(prep: Prepared, seed: int, run_index: int) -> dict:
             fit_j = forms.get(est.form).mil_std_cost(est.theta, prep.truth_omega,
                                                      prep.truth_response)
             extra["fit_cost_J"] = fit_j
-            extra["fit_cost_ratio"] = fit_j / prep.truth.cost if prep.truth.cost > 0 else None
+            # no ratio to a truth that matches to rounding (a plant that is itself the form)
+            extra["fit_cost_ratio"] = (fit_j / prep.truth.cost
+                                       if prep.truth.cost > _J_ROUNDING else None)
     except (BenchError, np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
         return _row(case, run_index, method, f"failed: {exc}",
                     seconds=time.perf_counter() - t0)
