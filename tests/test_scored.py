@@ -93,3 +93,24 @@ def test_case_stats_flag_a_bimodal_case():
     st = stats.case_stats(_runs(x, np.full(100, 0.01)), {"form": "p", "l_p": 1.0, "t_r_s": 1.0,
                                                         "tau_p_s": 1.0})
     assert st["l_p"]["clusters"] == [70, 30]
+
+
+def test_summary_flags_a_clustered_case_and_shows_the_robust_figures():
+    from bench.report import tables
+    from bench.report.blocks import to_markdown
+
+    rng = np.random.default_rng(9)
+    truth = {"form": "p", "l_p": 2.6, "t_r_s": 0.45, "tau_p_s": 0.08, "cost": 0.0}
+    x = np.concatenate([rng.normal(2.6, 0.01, 60), rng.normal(3.6, 0.01, 40)])
+    runs = [{"converged": True, "estimate": {"l_p": a, "t_r_s": 0.45 + 1e-3 * b,
+                                             "tau_p_s": 0.08 + 1e-4 * b},
+             "std_error": {"l_p": 0.01, "t_r_s": 1e-3, "tau_p_s": 1e-4}}
+            for a, b in zip(x, rng.normal(size=100), strict=True)]
+    case = {"params": {"noise.level": 0.1}, "label": "", "truth": truth, "runs": 100,
+            "converged": 100, "stats": stats.case_stats(runs, truth), "seconds_per_run": 0.1}
+    doc = {"scenario": "s", "scenario_digest": "d", "seed": 0, "seeds": 100, "cases": [case]}
+    text = to_markdown(tables._summary_blocks(doc, "t"))
+    assert "clusters 60/40" in text  # not one mean of the two clusters
+    assert "robust ratio L_p/T_R/tau_p" in text and "coverage % L_p/T_R/tau_p" in text
+    assert "Cases with clustered estimates (not summarised by one mean): 10 % noise: L_p [60, 40]" \
+        in text
