@@ -484,11 +484,12 @@ _SCORED = {
 
 
 def _form(name, description, source, outputs, params, num_orders, den_order, delays,
-          derived_names, polys, from_coeffs, derived, **own) -> Form:
+          derived_names, polys, from_coeffs, derived, bounded=False, **own) -> Form:
+    """One form; ``bounded``: ``bench.score.crlb`` bounds its quantities (the q form's
+    sensitivities are the ones it simulates)."""
     lower, upper = zip(*(_BOUNDS[p] for p in params), strict=True)
-    scored = tuple(QUANTITIES[k] for k in _SCORED[name])
-    if name != "q":  # the cramer-rao bound (bench.score.crlb) is the q form's only
-        scored = tuple(dataclasses.replace(q, crlb=False) for q in scored)
+    scored = tuple(dataclasses.replace(QUANTITIES[k], crlb=QUANTITIES[k].crlb and bounded)
+                   for k in _SCORED[name])
     return Form(name=name, description=description, source=source, outputs=outputs,
                 params=params, lower=lower, upper=upper, num_orders=num_orders,
                 den_order=den_order, delays=delays, derived_names=derived_names, _polys=polys,
@@ -504,7 +505,7 @@ FORMS: dict[str, Form] = {f.name: f for f in (
           f"{_APP_A}, 4.2.1.2 (q/Fes); seed paper eq. 1", ("q",), loes.PARAMS, (1,), 2,
           ("tau_s",), loes.DERIVED,
           lambda t: ([np.array([t[0], t[1]])], np.array([1.0, t[2], t[3]])),
-          _from_pitch, _pitch_derived, _derived_std=loes.derived_std,
+          _from_pitch, _pitch_derived, bounded=True, _derived_std=loes.derived_std,
           _residuals=lambda t, w, h: loes.mil_std_residuals(t, w, np.ravel(h))),
     _form("nz", "normal acceleration: k_n / (s^2 + a1 s + a0) e^(-tau_n_s s)",
           f"{_APP_A}, 4.2.1.2 (nz/Fes)", ("nz",), ("k_n", "a1", "a0", "tau_n_s"), (0,), 2,
