@@ -599,7 +599,7 @@ def _time_histories(store, doc, out_dir) -> list[Path]:
         axes[1, col].plot(t, y_noisy, color="0.6", lw=0.7, label=f"measured, {noisy_level:.0%} "
                           "noise (run 0)")
         axes[1, col].plot(t, y, color="C0", lw=1.3, label="clean")
-        axes[1, col].set_ylabel("q")
+        axes[1, col].set_ylabel(", ".join(forms.of(c["truth"]).outputs))
         axes[1, col].set_xlabel("time (s)")
         axes[1, col].legend(fontsize=8)
     fig.suptitle("Time histories (the seed paper's Figs. 4-7)")
