@@ -829,14 +829,23 @@ def cmd_check(args) -> int:
              "until the new baseline is reviewed and committed (or pass --update).")
         return 1
     baseline = gate.load_baseline(base_path)
-    rows = gate.compare(result, baseline, str(base_path), alpha=args.alpha,
-                        allow_fewer_seeds=args.allow_fewer_seeds)
+    found = gate.assess(result, baseline, str(base_path), alpha=args.alpha,
+                        allow_fewer_seeds=args.allow_fewer_seeds, quantities=args.quantity,
+                        margin=args.margin)
+    rows = found["rows"]
     bad = [r for r in rows if r["verdict"] in ("worse", "new failure", "missing")]
     text = sys.stderr if args.json == "-" else sys.stdout
     print(gate.format_table(rows), file=text)
+    print(gate.format_sensitivity(found), file=text)
+    need = gate.seeds_needed(found, args.seeds_for) if args.seeds_for else None
+    if need is not None:
+        print(gate.format_seeds_needed(need, args.seeds_for, found), file=text)
     if args.json:
         _emit_json({"schema_version": 1, "baseline": str(base_path), "passed": not bad,
-                    "rows": rows}, args.json)
+                    "rows": rows, "sensitivity": found["sensitivity"],
+                    "pairing": found["pairing"], "figures": found["figures"],
+                    **({"seeds_for": {"std_ratio": args.seeds_for, "seeds": need}}
+                       if need is not None else {})}, args.json)
     print(f"regression gate: {len(bad)} worse / {sum(r['verdict'] == 'better' for r in rows)} "
           f"better / {len(rows)} compared -> {'FAIL' if bad else 'pass'}", file=text)
     return 1 if bad else 0
@@ -938,10 +947,10 @@ def cmd_export(args) -> int:
     return 0
 
 
-def _gate_alpha() -> float:
-    from bench.study.gate import ALPHA
+def _gate_alpha(name: str = "ALPHA") -> float:
+    from bench.study import gate
 
-    return ALPHA
+    return getattr(gate, name)
 
 
 class _DefaultsShown(argparse.HelpFormatter):
@@ -1144,7 +1153,15 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
     ck.add_argument("--baseline", required=True)
     ck.add_argument("--update", action="store_true", help="rewrite the baseline from the result")
     ck.add_argument("--alpha", type=float, default=_gate_alpha(),
-                    help="false-alarm probability per compared quantity and direction")
+                    help="false-alarm probability of the whole gate (Holm over its figures)")
+    ck.add_argument("--margin", type=float, default=_gate_alpha("MARGIN"),
+                    help="practical margin: a paired std ratio's 99 %% bound must pass it")
+    ck.add_argument("--quantity", action="append", metavar="NAME",
+                    help="compare only this quantity (repeatable; default every quantity of "
+                         "the baseline's cases)")
+    ck.add_argument("--seeds-for", type=float, metavar="RATIO",
+                    help="also say how many seeds a baseline needs to flag this std ratio "
+                         "with 80 %% power")
     ck.add_argument("--allow-fewer-seeds", action="store_true",
                     help="compare a result with fewer seeds than its baseline (wider tolerances)")
     ck.add_argument("--json", metavar="FILE|-")

@@ -132,10 +132,14 @@ def _tau_std_row(result, baseline, **kw):
 
 def test_quoted_case_is_caught_at_30_seeds():
     # issue 17: a tau std of 0.00573 against a baseline of 0.003, 30 seeds each, was "same"
-    # (tolerance 0.00346); the F-test at 30 and 30 seeds flags it (p ~ 4e-4 < 1 % / 3)
-    row = _tau_std_row(_doc(0.00573), _doc(0.003))
+    # (tolerance 0.00346). Independent samples, the whole gate's 1 % shared by Holm: gating tau
+    # alone (4 figures) the F-test flags it (two-sided p ~ 8e-4 < 1 % / 4); among the 13 figures
+    # of four quantities it does not (8e-4 > 1 % / 13): other seeds see less than the same draws
+    # (tests/test_gate_paired.py)
+    row = _tau_std_row(_doc(0.00573), _doc(0.003), quantities=["tau_s"])
     assert row["verdict"] == "worse" and row["tolerance"] < 0.00573 - 0.003
-    assert row["p"] < 1e-3
+    assert row["p"] < 1e-3 and row["pairing"] == "independent"
+    assert _tau_std_row(_doc(0.00573), _doc(0.003))["verdict"] == "same"
 
 
 @pytest.mark.parametrize(("new", "old", "verdict"), [(0.006, 0.003, "worse"),
@@ -148,8 +152,9 @@ def test_a_50_percent_change_of_a_std_at_30_seeds_is_caught(new, old, verdict):
 def test_tolerance_shrinks_with_the_seeds_and_grows_with_the_tails():
     tol = {n: _tau_std_row(_doc(0.003, n), _doc(0.003, n))["tolerance"] for n in (10, 30, 100)}
     assert tol[10] > tol[30] > tol[100]
-    # F(29, 29) at 1 % / 3 one-sided: the std ratio 1.68 (normal scatter) is the threshold
-    ratio = math.sqrt(stats.f.isf(gate.ALPHA / 3, 29, 29))
+    # F(29, 29) at 1 % / 13 two-sided (Holm's strictest level over the 13 figures: the
+    # converged fraction and each quantity's |bias|, std, RMSE): the threshold std ratio
+    ratio = math.sqrt(stats.f.isf(gate.ALPHA / 13 / 2, 29, 29))
     assert tol[30] == pytest.approx(0.003 * (ratio - 1), rel=1e-9)
     heavy = _tau_std_row(_doc(0.003, kurtosis=9.0), _doc(0.003, kurtosis=9.0))["tolerance"]
     assert heavy > 1.5 * tol[30]
@@ -157,7 +162,8 @@ def test_tolerance_shrinks_with_the_seeds_and_grows_with_the_tails():
     rows = gate.compare(_doc(0.003), _doc(0.003))
     bias = next(r for r in rows if r["metric"] == "tau_s |bias|")
     se = math.sqrt(2 * 0.003**2 / 30)
-    assert bias["tolerance"] == pytest.approx(stats.t.isf(gate.ALPHA / 3, 58) * se, rel=1e-9)
+    assert bias["tolerance"] == pytest.approx(stats.t.isf(gate.ALPHA / 13 / 2, 58) * se,
+                                              rel=1e-9)
 
 
 def test_identical_result_is_same_everywhere():
@@ -184,7 +190,8 @@ def test_fewer_seeds_than_the_baseline_is_not_comparable(capsys, tmp_path):
     few = _tau_std_row(_doc(0.003, 10), _doc(0.003, 30), allow_fewer_seeds=True)
     assert few["tolerance"] > _tau_std_row(_doc(0.003), _doc(0.003))["tolerance"]
     # more seeds than the baseline is comparable, and the quoted case fails through the CLI
-    code, out, _ = _check(capsys, _write(tmp_path, "q.json", _doc(0.00573, seeds=40)), baseline)
+    code, out, _ = _check(capsys, _write(tmp_path, "q.json", _doc(0.00573, seeds=40)), baseline,
+                          "--quantity", "tau_s")
     assert code == 1 and "tau_s std" in out and "-> FAIL" in out
 
 
