@@ -212,6 +212,18 @@ def test_refused_runs_are_compared_by_mcnemar():
     assert all(r["verdict"] == "same" for r in rows if r["metric"] != "accepted fraction")
 
 
+@pytest.mark.parametrize(("part", "value", "message"), [
+    ("accepted", [1] * SEEDS, "per_run.accepted: must be a list of 30 booleans"),
+    ("run_index", [-1] * SEEDS, "per_run.run_index: must hold integers >= 0"),
+    ("estimate", {"tau_s": [0.1] * 29}, "per_run.estimate.tau_s: must be a list of 30 numbers"),
+])
+def test_a_malformed_per_run_block_names_its_field(part, value, message):
+    _, base = _trial(0, lambda q, d, rng: d)
+    base["cases"][0]["per_run"][part] = value
+    with pytest.raises(gate.GateError, match=f"b.json: cases\\[0\\].{message}"):
+        gate.check_document(base, "b.json", "baseline")
+
+
 def test_holm_and_the_robust_pitman_morgan_against_their_definitions():
     p = [0.01, 0.04, 0.03, 0.005]
     # Holm 1979: sorted 0.005, 0.01, 0.03, 0.04 -> 4 x, 3 x, 2 x, 1 x, made monotone
@@ -327,3 +339,23 @@ def test_check_end_to_end_pairs_a_plugin_identifier_with_its_baseline(tmp_path):
     # the same identifier again: identical runs, same at once, pass
     proc = _bench(["check", tmp_path / "a", "--baseline", baseline], plain, tmp_path)
     assert proc.returncode == 0 and "-> pass" in proc.stdout
+
+
+def test_check_prints_the_sensitivity_and_the_seeds_it_needs(capsys, tmp_path):
+    from bench.cli import main
+
+    cand, base = _trial(9, lambda q, d, rng: 0.95 * d + math.sqrt(1 - 0.95**2)
+                        * rng.standard_normal(len(d)))
+    (tmp_path / "r.json").write_text(json.dumps(cand))
+    (tmp_path / "b.json").write_text(json.dumps(base))
+    args = ["check", str(tmp_path / "r.json"), "--baseline", str(tmp_path / "b.json")]
+    assert main([*args, "--seeds-for", "1.3"]) == 0
+    out = capsys.readouterr().out
+    assert "paired on the same noise draws in 1 of 1 cases" in out
+    assert "Holm over 8 figures" in out
+    for q in QS:
+        assert f"  {q}" in out
+    assert "seeds for the gate to flag a std ratio x1.3" in out and "-> pass" in out
+    assert main([*args, "--margin", "0.9"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--margin: must be at least 1" in err

@@ -8,9 +8,10 @@ errors with its run index, acceptance and the case's record key (:func:`baseline
 **Paired comparison** (the result and the baseline drew the same noise: the same base ``seed``,
 record key and run indices; :func:`bench.noise.run_rng`). A quantity whose runs are bit-identical
 is "same" at once. Otherwise, over the runs accepted in both, :mod:`bench.study.paired`: the std by
-the robust Pitman-Morgan test (HC4, Wilcox 2015), |bias| by the paired t-test, the error-bar
-ratio by a paired delta-method z-test, the accepted fraction by McNemar's exact test; each row
-reports the run-by-run correlation.
+the robust Pitman-Morgan test (HC4, Wilcox 2015), |bias| and the mean reported standard error by
+the paired t-test (the latter worse when the error-bar ratio moves away from 1), the accepted
+fraction by McNemar's exact test; each row reports the run-by-run correlation. RMSE follows from
+bias and std and is not compared again.
 
 **Independent comparison** (other seeds or record keys, or a baseline without runs): the two
 samples' summaries, as before:
@@ -37,10 +38,11 @@ result lacks is "missing".
 seed noise by Holm's step-down procedure on the two-sided p-values (Holm 1979, Scand. J. Statist.
 6). A figure without seed noise (every run alike, or every run-by-run difference alike) is
 compared exactly. A significant change is "worse" or "better" only beyond a practical margin:
-paired, the std ratio's 99 % bound beyond ``margin`` (1.05), the |bias| and |error-bar ratio - 1|
-changes' 99 % bounds beyond ``margin - 1`` of the baseline's RMSE and ratio; independent, and for
-exact figures, ``rel_floor`` (2 %) of the baseline's value. The table's ``tolerance`` is the change
-in the worse direction that the gate flags at the strictest Holm level ``alpha / m``.
+paired, the std ratio's 99 % bound beyond ``margin`` (1.05), the |bias| and the mean standard
+error changes' 99 % bounds beyond ``margin - 1`` of the baseline's RMSE and mean standard
+error; independent, and for exact figures, ``rel_floor`` (2 %) of the baseline's value. The
+table's ``tolerance`` is the change in the worse direction that the gate flags at the strictest
+Holm level ``alpha / m``.
 :func:`assess` also says, per case and quantity, the smallest std ratio the gate flags with 80 %
 power (``sensitivity``). Results of another scenario, digest or schema version, or with fewer
 seeds than the baseline (unless ``allow_fewer_seeds``), are not comparable (exit 2), never
@@ -169,10 +171,10 @@ def check_document(doc, path, what: str) -> None:
         if c["converged"] > c["runs"]:
             bad(f"cases[{i}].converged", f"must be at most runs ({c['runs']})")
         stats = c.get("stats")
-        if not isinstance(stats, dict) or not stats \
-                or not all(isinstance(v, dict) for v in stats.values()):
+        if not isinstance(stats, dict) or not any(isinstance(v, dict) for v in stats.values()):
             bad(f"cases[{i}].stats", "must hold an object of statistics for each quantity")
-        for key, block in stats.items():
+        for key in quantities_of(c):
+            block = stats[key]
             for field in _STAT_FIELDS:
                 value = block.get(field)
                 if value is not None and (isinstance(value, bool)
@@ -400,8 +402,9 @@ def _independent_case(new, old, quantities) -> tuple[list[dict], list[dict]]:
 
 def pairing(result: dict, baseline: dict, new: dict, old: dict) -> tuple[list, list, str]:
     """Positions of the common runs in the result's and the baseline's ``per_run`` when both
-    drew the same noise (same seed, record key, the baseline's run indices all in the
-    result), else empty lists and why not."""
+    drew the same noise (same seed and record key; the run indices of one all in the other,
+    so a result with more, or with ``allow_fewer_seeds`` fewer, seeds pairs on the common
+    runs), else empty lists and why not."""
     if "per_run" not in old:
         return [], [], "the baseline has no per-run estimates"
     if "per_run" not in new:
@@ -410,11 +413,12 @@ def pairing(result: dict, baseline: dict, new: dict, old: dict) -> tuple[list, l
         return [], [], f"other seed ({result.get('seed')} vs {baseline.get('seed')})"
     if new.get("record_key") != old.get("record_key"):
         return [], [], "other record key"
-    at = {k: i for i, k in enumerate(new["per_run"]["run_index"])}
-    old_idx = old["per_run"]["run_index"]
-    if not old_idx or any(k not in at for k in old_idx):
-        return [], [], "the baseline's run indices are not all in the result"
-    return [at[k] for k in old_idx], list(range(len(old_idx))), "same draws"
+    at_new = {k: i for i, k in enumerate(new["per_run"]["run_index"])}
+    at_old = {k: i for i, k in enumerate(old["per_run"]["run_index"])}
+    common = sorted(set(at_new) & set(at_old))
+    if not common or len(common) < min(len(at_new), len(at_old)):
+        return [], [], "other run indices"
+    return [at_new[k] for k in common], [at_old[k] for k in common], "same draws"
 
 
 def _pairs(new, old, i_new, i_old, key):
@@ -437,6 +441,13 @@ def _pairs(new, old, i_new, i_old, key):
     return x, y, se_x, se_y
 
 
+def _scatter(x) -> float:
+    """Sample std of ``x``, 0 for runs alike to rounding (the rule of
+    :func:`bench.score.stats.case_stats`: std at most 1e-12 of the mean)."""
+    std = float(np.std(x, ddof=1))
+    return 0.0 if std <= 1e-12 * max(abs(float(np.mean(x))), 1e-300) else std
+
+
 def _v_range(base, lo, hi):
     """Range of |base + d| - |base| for d in [lo, hi] (V-shaped in d)."""
     ends = [abs(base + lo) - abs(base), abs(base + hi) - abs(base)]
@@ -445,7 +456,7 @@ def _v_range(base, lo, hi):
 
 
 def _paired_std(key, x, y, rho, kurt, margin, n):
-    sx, sy = float(np.std(x, ddof=1)), float(np.std(y, ddof=1))
+    sx, sy = _scatter(x), _scatter(y)
     if sx == 0.0 or sy == 0.0:
         delta = sy - sx
         return _figure(f"{key} std", sy, sx, None,
@@ -468,7 +479,7 @@ def _paired_bias(key, x, y, t_old, t_new, margin, n, rho):
     ex, ey = x - t_old, y - t_new
     b_old, b_new = float(np.mean(ex)), float(np.mean(ey))
     rmse_old = float(np.sqrt(np.mean(ex**2)))
-    noisy = float(np.std(x, ddof=1)) > 0
+    noisy = _scatter(x) > 0
     floor = (margin - 1.0) * rmse_old if noisy else REL_FLOOR * abs(b_old)
     m = paired.paired_mean(ex, ey, CONF)
     change = abs(b_new) - abs(b_old)
@@ -490,31 +501,28 @@ def _paired_bias(key, x, y, t_old, t_new, margin, n, rho):
 
 
 def _paired_error_bar(key, x, y, se_x, se_y, margin, n, rho):
-    ch = paired.error_bar_change(x, y, se_x, se_y, CONF)
-    if ch is None:
-        return None
-    r_old = float(np.std(x, ddof=1) / np.mean(se_x))
-    r_new = float(np.std(y, ddof=1) / np.mean(se_y))
+    """The reported standard errors: the paired t-test of their run-by-run change (the std's
+    change is the std figure's); worse when the error-bar ratio ``std / mean(se)`` moves away
+    from 1, the change of the mean standard error beyond ``margin - 1`` of the baseline's."""
+    m_old, m_new = float(np.mean(se_x)), float(np.mean(se_y))
+    r_old, r_new = _scatter(x) / m_old, _scatter(y) / m_new
     change = abs(r_new - 1.0) - abs(r_old - 1.0)
     direction = "worse" if change > 0 else "better" if change < 0 else None
-    floor = (margin - 1.0) * r_old
-    if ch["p"] is None:
-        practical, tol = abs(change) > floor, _exact_tol
+    floor = (margin - 1.0) * m_old
+    t = paired.paired_mean(se_x, se_y, CONF)
+    if t["p"] is None:
+        practical, tol = abs(t["delta"]) > REL_FLOOR * m_old, _exact_tol
     else:
-        lows = [abs(r_old * math.exp(v) - 1.0) - abs(r_old - 1.0) for v in (ch["lo"], ch["hi"])]
-        low = -abs(r_old - 1.0) if ch["lo"] <= -math.log(r_old) <= ch["hi"] else min(lows)
-        practical = low > floor if direction == "worse" else max(lows) < -floor
-        se = (ch["hi"] - ch["lo"]) / (2.0 * float(st.norm.isf((1.0 - CONF) / 2.0)))
+        practical = t["lo"] > floor or t["hi"] < -floor
 
         def tol(a):
-            z = max(float(st.norm.isf(a / 2.0)) * se,
-                    math.log(margin) + float(st.norm.isf(1.0 - CONF)) * se)
-            return r_old * (math.exp(z) - 1.0)
+            t_sig = float(st.t.isf(a / 2.0, n - 1))
+            t_conf = float(st.t.isf((1.0 - CONF) / 2.0, n - 1))
+            return max(t_sig * t["se"], floor + t_conf * t["se"])
 
-    return _figure(f"{key} |error-bar ratio - 1|", abs(r_new - 1.0), abs(r_old - 1.0), ch["p"],
-                   direction, practical, tol,
-                   "paired z (delta method)" if ch["p"] is not None else "exact (no scatter)",
-                   "paired", correlation=rho, n=n)
+    return _figure(f"{key} mean std error", m_new, m_old, t["p"], direction, practical, tol,
+                   "paired t" if t["p"] is not None else "exact (no scatter)", "paired",
+                   correlation=rho, n=n, error_bar_ratio=[r_old, r_new])
 
 
 def _mcnemar(new, old, i_new, i_old):
@@ -555,8 +563,12 @@ def _paired_case(new, old, i_new, i_old, quantities, margin):
             rows.append(_figure(f"{key} (every figure)", None, None, None, None, False,
                                 _exact_tol, "identical estimates", "paired", correlation=1.0,
                                 n=n))
+            if _scatter(x) > 0:  # what a change keeping the runs correlated would show
+                sens.append({"quantity": key, "pairing": "paired", "n": n, "n_baseline": n,
+                             "correlation": 1.0, "identical": True,
+                             "kurtosis": _pooled_kurtosis({}, old["stats"][key])})
             continue
-        sx, sy = float(np.std(x, ddof=1)), float(np.std(y, ddof=1))
+        sx, sy = _scatter(x), _scatter(y)
         rho = float(np.corrcoef(x, y)[0, 1]) if sx > 0 and sy > 0 else None
         so, sn = old["stats"][key], new["stats"][key]
         kurt = _pooled_kurtosis(sn, so)
@@ -673,10 +685,13 @@ def compare(result: dict, baseline: dict, where: str = "baseline", alpha: float 
 def seeds_needed(assessment: dict, ratio: float) -> dict:
     """Per quantity, the seeds a baseline needs for the gate to flag a std ratio ``ratio``
     with 80 % power in every case (the measured correlations and the family's size kept);
-    None where ``ratio`` is within the practical margin."""
+    None where ``ratio`` is within the practical margin. Cases with identical runs measure no
+    correlation and are left out (compare a candidate with the change to plan for it)."""
     m = max(assessment["figures"], 1)
     need: dict = {}
     for s in assessment["sensitivity"]:
+        if s.get("identical"):  # no change to measure a correlation on
+            continue
         n = paired.seeds_for(ratio, s["correlation"], s["kurtosis"], assessment["alpha"] / m,
                              assessment["margin"], CONF, POWER)
         q = s["quantity"]
@@ -704,13 +719,16 @@ def format_sensitivity(assessment: dict) -> str:
     for q, ss in by_q.items():
         worst = max(ss, key=lambda s: s["detectable_std_ratio"])
         best = min(s["detectable_std_ratio"] for s in ss)
-        rho = [s["correlation"] for s in ss if s["pairing"] == "paired"]
-        corr = (f", correlation {min(rho):.3g}-{max(rho):.3g}" if rho else "")
+        rho = [s["correlation"] for s in ss if s["pairing"] == "paired" and not s.get("identical")]
+        corr = (f", correlation {min(rho):.3g}-{max(rho):.3g}" if rho
+                else ", identical runs: a change that keeps them correlated"
+                if any(s.get("identical") for s in ss) else "")
         lines.append(f"  {q:22s} std x{worst['detectable_std_ratio']:.3f} "
                      f"(best case x{best:.3f}; {worst['pairing']}, {worst['n']} runs{corr}; "
                      f"least sensitive: {worst['case']})")
     if not by_q:
-        lines.append("  (no case with seed noise: every figure is compared exactly)")
+        lines.append("  (no case with seed noise: every figure is compared exactly, any change "
+                     f"beyond {REL_FLOOR:.0%} is flagged)")
     return "\n".join(lines)
 
 
@@ -743,5 +761,6 @@ def format_seeds_needed(need: dict, ratio: float, assessment: dict) -> str:
                                         f"not reachable (within the practical margin "
                                         f"{assessment['margin']:g}, or beyond 100000 seeds)"))
     if not need:
-        lines.append("  (no case with seed noise)")
+        lines.append("  (no case with seed noise and a measured correlation: compare a "
+                     "candidate that differs from the baseline)")
     return "\n".join(lines)

@@ -16,9 +16,7 @@ same noisy records and their run-by-run estimates are correlated. The tests here
   Berger, Statistical Inference, 2nd ed., sec. 8.3 / 9.2);
 - accepted fraction: McNemar's test of the discordant pairs, exact (binomial) form (McNemar 1947,
   Psychometrika 12; Agresti, Categorical Data Analysis, 3rd ed., sec. 11.1);
-- error-bar ratio ``sd / mean(standard error)``: a z-test of the change of its logarithm with the
-  paired delta-method (influence-function) variance (van der Vaart, Asymptotic Statistics,
-  ch. 3 and 20).
+- the reported standard errors: the paired t-test of their run-by-run change.
 
 Many figures are compared at once; :func:`holm` shares one family-wise false-alarm probability
 over all of them (Holm 1979, "A simple sequentially rejective multiple test procedure", Scand. J.
@@ -38,8 +36,8 @@ import math
 import numpy as np
 from scipy import stats as st
 
-__all__ = ["pitman_morgan", "std_ratio_bounds", "paired_mean", "mcnemar", "error_bar_change",
-           "holm", "log_std_ratio_se", "detectable_std_ratio", "std_ratio_power", "seeds_for"]
+__all__ = ["pitman_morgan", "std_ratio_bounds", "paired_mean", "mcnemar", "holm",
+           "log_std_ratio_se", "detectable_std_ratio", "std_ratio_power", "seeds_for"]
 
 
 def _pm_statistic(x, y, c: float) -> float:
@@ -116,28 +114,6 @@ def mcnemar(old, new) -> dict:
     p = (None if lost + gained == 0
          else float(st.binomtest(lost, lost + gained, 0.5).pvalue))
     return {"lost": lost, "gained": gained, "p": p}
-
-
-def error_bar_change(x, y, se_x, se_y, conf: float = 0.99) -> dict | None:
-    """The change of the error-bar ratio ``r = sd / mean(se)`` between paired runs: ``log``
-    of ``r_y / r_x``, its two-sided p-value and ``conf`` interval (delta method, paired
-    influence functions ``(e^2 / s^2 - 1) / 2 - se / mean(se)`` of each sample)."""
-    x, y, se_x, se_y = (np.asarray(a, float) for a in (x, y, se_x, se_y))
-    sx, sy, mx, my = (float(np.std(x, ddof=1)), float(np.std(y, ddof=1)), float(np.mean(se_x)),
-                      float(np.mean(se_y)))
-    if min(sx, sy, mx, my) <= 0:
-        return None
-    infl = (0.5 * ((y - y.mean()) ** 2 / sy**2 - (x - x.mean()) ** 2 / sx**2)
-            - (se_y / my - se_x / mx))
-    n = len(x)
-    log_change = math.log((sy / my) / (sx / mx))
-    se = float(np.std(infl, ddof=1)) / math.sqrt(n)
-    if se <= 1e-12 * max(abs(log_change), 1e-300):
-        return {"log_change": log_change, "p": None, "lo": log_change, "hi": log_change}
-    z = log_change / se
-    half = float(st.norm.isf((1.0 - conf) / 2.0)) * se
-    return {"log_change": log_change, "p": float(min(1.0, 2.0 * st.norm.sf(abs(z)))),
-            "lo": log_change - half, "hi": log_change + half}
 
 
 def holm(pvalues) -> list[float]:
