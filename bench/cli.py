@@ -821,7 +821,7 @@ def cmd_check(args) -> int:
     base_path = Path(args.baseline)
     if args.update or not base_path.exists():
         base_path.parent.mkdir(parents=True, exist_ok=True)
-        _emit_json(gate.baseline_document(result), str(base_path))
+        _emit_json(gate.baseline_document(result, args.quantity), str(base_path))
         if args.update:
             _log(f"check: baseline {base_path} rewritten from {args.result}")
             return 0
