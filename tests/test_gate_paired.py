@@ -30,14 +30,16 @@ SEEDS = 30
 TRIALS = 100
 
 
-def _case(dev: dict, seed: int, accepted=None) -> dict:
-    """A one-case document: run k's estimate of q is TRUTH[q] + dev[q][k]."""
+def _case(dev: dict, seed: int, accepted=None, se=None) -> dict:
+    """A one-case document: run k's estimate of q is TRUTH[q] + dev[q][k], its reported
+    standard error se[q][k] (none reported without ``se``)."""
     n = len(next(iter(dev.values())))
     accepted = [True] * n if accepted is None else accepted
     runs = [{"run_index": k, "converged": accepted[k], "accepted": accepted[k],
              "refusal": None if accepted[k] else "on_bound",
              "estimate": {q: TRUTH[q] + float(dev[q][k]) for q in dev},
-             "std_error": {q: None for q in dev}} for k in range(n)]
+             "std_error": {q: None if se is None else float(se[q][k]) for q in dev}}
+            for k in range(n)]
     truth = {q: TRUTH[q] for q in dev}
     st = {q: v for q, v in case_stats(runs, TRUTH).items() if q in dev}
     case = {"params": {"noise.level": 0.1}, "runs": n, "converged": sum(accepted),
@@ -54,13 +56,21 @@ def _draw(rng, tails: str, size) -> np.ndarray:
     return rng.standard_t(3, size) / math.sqrt(3.0)
 
 
-def _trial(trial: int, candidate, tails="normal", quantities=QS):
+def _trial(trial: int, candidate, tails="normal", quantities=QS, se=False):
     """Baseline and candidate documents of one trial (its own base seed): the baseline's
-    deviations SD[q] * d, the candidate's ``candidate(d, rng)`` times SD[q]."""
+    deviations SD[q] * d, the candidate's ``candidate(d, rng)`` times SD[q]; with ``se``,
+    reported standard errors SD[q] (1 + 0.1 g), g correlated 0.9 between the two."""
     rng = np.random.default_rng(np.random.SeedSequence([25, trial]))
     d = {q: _draw(rng, tails, SEEDS) for q in quantities}
-    base = _case({q: SD[q] * d[q] for q in quantities}, seed=trial)
-    cand = _case({q: SD[q] * candidate(q, d[q], rng) for q in quantities}, seed=trial)
+    c = {q: candidate(q, d[q], rng) for q in quantities}
+    se_base = se_cand = None
+    if se:
+        g = {q: rng.standard_normal(SEEDS) for q in quantities}
+        se_base = {q: SD[q] * (1 + 0.1 * g[q]) for q in quantities}
+        se_cand = {q: SD[q] * (1 + 0.1 * (0.9 * g[q] + math.sqrt(0.19)
+                                          * rng.standard_normal(SEEDS))) for q in quantities}
+    base = _case({q: SD[q] * d[q] for q in quantities}, seed=trial, se=se_base)
+    cand = _case({q: SD[q] * c[q] for q in quantities}, seed=trial, se=se_cand)
     return cand, base
 
 
@@ -117,6 +127,9 @@ def test_an_equivalent_identifier_is_flagged_in_at_most_3_of_100(tails):
         return 0.9 * d + math.sqrt(1 - 0.81) * _draw(rng, tails, len(d))
 
     hits = sum(_flagged(*_trial(t, equivalent, tails)) for t in range(TRIALS))
+    assert hits <= 3, hits
+    # with reported standard errors too (12 figures: |bias|, std, mean std error)
+    hits = sum(_flagged(*_trial(t, equivalent, tails, se=True)) for t in range(TRIALS))
     assert hits <= 3, hits
 
 
