@@ -220,7 +220,9 @@ def test_refused_runs_are_compared_by_mcnemar():
     row = next(r for r in rows if r["metric"] == "accepted fraction")
     assert row["test"] == "McNemar exact" and row["lost"] == 18 and row["gained"] == 0
     assert row["p"] == pytest.approx(2 * 0.5**18) and row["verdict"] == "worse"
-    assert row["refused"] == {"on_bound": 18}
+    assert row["refused"] == {"on_bound": 18} and row["refused_baseline"] == {}
+    assert "18 runs newly refused, 0 newly accepted; refused now: on_bound 18" in \
+        gate.format_table(rows)
     # the estimates of the runs accepted in both are identical: same at once
     assert all(r["verdict"] == "same" for r in rows if r["metric"] != "accepted fraction")
 

@@ -537,13 +537,18 @@ def _mcnemar(new, old, i_new, i_old):
     def tol(a):  # the fewest runs lost (none gained) that the exact test flags, as a fraction
         return math.ceil(math.log2(2.0 / a)) / n
 
-    refused = {}
-    for r in (new["per_run"].get("refusal") or []):
-        if r is not None:
-            refused[r] = refused.get(r, 0) + 1
+    def refused(case, at):  # refused runs per refusal category among the compared runs
+        out: dict = {}
+        for i in at:
+            r = (case["per_run"].get("refusal") or [None] * (i + 1))[i]
+            if r is not None:
+                out[r] = out.get(r, 0) + 1
+        return out
+
     return _figure("accepted fraction", frac_new, frac_old, test["p"], direction, True, tol,
                    "McNemar exact" if test["p"] is not None else "McNemar (no run changed)",
-                   "paired", lost=test["lost"], gained=test["gained"], refused=refused)
+                   "paired", lost=test["lost"], gained=test["gained"],
+                   refused=refused(new, i_new), refused_baseline=refused(old, i_old))
 
 
 def _paired_case(new, old, i_new, i_old, quantities, margin):
@@ -732,6 +737,15 @@ def format_sensitivity(assessment: dict) -> str:
     return "\n".join(lines)
 
 
+def _refusals(row) -> str:
+    """The accepted-fraction row's discordant runs and refusal categories, in words."""
+    if "lost" not in row:
+        return ""
+    cats = ", ".join(f"{k} {v}" for k, v in sorted(row.get("refused", {}).items()))
+    return (f"; {row['lost']} runs newly refused, {row['gained']} newly accepted"
+            + (f"; refused now: {cats}" if cats else ""))
+
+
 def format_table(rows, only_changes=True) -> str:
     """A readable table of the gate's rows (by default only those not 'same')."""
     shown = [r for r in rows if not only_changes or r["verdict"] != "same"]
@@ -748,7 +762,8 @@ def format_table(rows, only_changes=True) -> str:
                      f"{f(r['baseline']):>10s} {f(r['result']):>10s} {f(r['tolerance']):>10s} "
                      f"{f(r.get('p')):>9s} {f(r.get('p_adjusted')):>9s} "
                      f"{f(r.get('correlation')):>6s} {r.get('test', '')}"
-                     f"{' (' + r['pairing'] + ')' if r.get('pairing') else ''}")
+                     f"{' (' + r['pairing'] + ')' if r.get('pairing') else ''}"
+                     f"{_refusals(r)}")
     return "\n".join(lines)
 
 
