@@ -112,6 +112,21 @@ def cmd_run(args) -> int:
     _log(f"{sc.name}: done in {wall:.1f} s; report: {', '.join(str(p) for p in written)}")
     if args.json:
         _emit_json(doc, args.json)
+    return _run_failures(doc, args.allow_failures)
+
+
+def _run_failures(doc, allowed) -> int:
+    """Per case, failed runs and refused estimates on stderr; 1 when a run failed in the plant
+    or by a bug (``bench.study.results.LOUD_FAILURES``) unless ``allowed``."""
+    from bench.study.results import LOUD_FAILURES, failure_lines
+
+    for line in failure_lines(doc):
+        _log(line)
+    loud = {k for c in doc["cases"] for k in c["failed_runs"]["kinds"] if k in LOUD_FAILURES}
+    if loud and not allowed:
+        _log(f"{doc['scenario']}: runs failed ({', '.join(sorted(loud))}): exit 1 "
+             "(--allow-failures keeps exit 0)")
+        return 1
     return 0
 
 
@@ -166,7 +181,6 @@ def _identify_records(args):
 
 def _identify_one(args, settings, record, channels, report) -> dict:
     """Identify one record (the ``identify`` options ``args``); the report into ``report``."""
-    import numpy as np
 
     from bench import forms, identify
     from bench.errors import DataError, IdentificationError
@@ -189,12 +203,8 @@ def _identify_one(args, settings, record, channels, report) -> dict:
     if form != forms.DEFAULT_FORM and (args.category is not None or report):
         raise _UsageError(f"--form {form}: --category and --report judge and plot the form "
                           "'q' only")
-    try:
-        est = identify.get(args.method)(record, settings)
-    except (np.linalg.LinAlgError, FloatingPointError, OverflowError, ValueError) as exc:
-        raise IdentificationError(f"{args.data}: {args.method} failed on this record "
-                                  f"({type(exc).__name__}: {exc})") from None
-    doc = est.to_dict()
+    est, decision = _identified(args, settings, record)
+    doc = {**est.to_dict(), **_decision_doc(est, decision)}
     doc["data"] = {"file": str(args.data), "samples": len(record.time_s),
                    "rate_hz": 1.0 / record.dt, "duration_s": record.duration_s,
                    "hold": record.hold, "points": settings.points,
@@ -239,11 +249,12 @@ def _identify_one(args, settings, record, channels, report) -> dict:
         _add_level_uncertainty(doc, est.theta, est.cov, v, args.airspeed)
     from bench.report.flight import assess, usable
 
+    refused = None if decision.accepted else str(decision)
     if form == forms.DEFAULT_FORM:
-        doc["failed"] = usable(doc)
+        doc["failed"] = refused or usable(doc)
         doc, _ = assess(record, doc)
     else:  # the flight report's fit and plots are the q form's
-        doc["failed"] = None if est.converged else f"the fit did not converge ({est.reason})"
+        doc["failed"] = refused
     doc["warnings"] = _identify_warnings(doc, settings)
     if report:
         from bench.report.flight import write_identify_report
@@ -257,6 +268,38 @@ def _identify_one(args, settings, record, channels, report) -> dict:
         if doc["fit"].get("skipped"):
             _log(f"identify: no fit in the report: {doc['fit']['skipped']}")
     return doc
+
+
+def _identified(args, settings, record):
+    """``(estimate, decision)``: the identifier on the record and the bench's acceptance rule
+    on its estimate (``bench.score.acceptance``). A documented failure (``BenchError``) is the
+    user's one line; any other exception inside the identifier is a bug: its traceback on
+    stderr, then exit 1 (:class:`_IdentifierBug`)."""
+    from bench import identify
+    from bench.score import acceptance
+
+    try:
+        est = identify.get(args.method)(record, settings)
+        return est, acceptance.judge(est, tau_max_s=settings.tau_max_s,
+                                     record_s=record.duration_s,
+                                     band_rad_s=settings.band_rad_s)
+    except BenchError:
+        raise
+    except Exception as exc:
+        raise _IdentifierBug(f"{args.data}: refused: {acceptance.BUG}: identifier "
+                             f"{args.method!r} raised {type(exc).__name__}: {exc}") from exc
+
+
+def _decision_doc(est, decision) -> dict:
+    """The acceptance keys of ``identify --json``: ``converged`` is the bench's decision (the
+    runs whose estimates count, as in ``run --json``), the identifier's own flag beside it."""
+    return {"converged": decision.accepted, "accepted": decision.accepted,
+            "refusal": decision.refusal, "refusal_detail": decision.detail,
+            "identifier_converged": bool(est.converged)}
+
+
+class _IdentifierBug(Exception):
+    """An undocumented exception inside an identifier during ``identify``."""
 
 
 def _milliseconds_hint(dt, time_name) -> str:
@@ -298,8 +341,10 @@ def _identify_warnings(doc, settings) -> list[str]:
     from bench import loes
 
     out = []
-    if not doc["converged"]:
+    if not doc["identifier_converged"]:
         out.append(f"not converged: {doc['reason']}")
+    if doc["refusal"] is not None:
+        out.append(f"refused by the bench: {doc['refusal']}: {doc['refusal_detail']}")
     if doc.get("form", "q") != "q":
         return out
     theta = [doc["estimate"].get(k) for k in loes.PARAMS]
@@ -350,7 +395,8 @@ def _print_estimate(doc):
 
     est, se = doc["estimate"], doc["std_error"]
     other = other_std_error(doc)
-    state = "converged" if doc["converged"] else "NOT converged"
+    state = ("converged" if doc["identifier_converged"] else "NOT converged") + (
+        "" if doc["accepted"] else f", refused: {doc['refusal']}")
     print(f"method {doc['method']}, band {doc['band_rad_s'][0]:g}-{doc['band_rad_s'][1]:g} "
           f"rad/s: {state} ({doc['reason']}), {doc['iterations']} iterations")
     print(f"  {std_error_text(doc).replace('`', '')}")
@@ -918,7 +964,8 @@ def cmd_export(args) -> int:
         for r in runs:
             row = {"case_index": r["case_index"], "run_index": r["run_index"],
                    **params.get(r["case_index"], {}),
-                   "method": r["method"], "converged": r["converged"], "reason": r["reason"],
+                   "method": r["method"], "converged": r["converged"],
+                   "accepted": r["accepted"], "refusal": r["refusal"], "reason": r["reason"],
                    "cost": r["cost"], "iterations": r["iterations"], "seconds": r["seconds"]}
             row.update({f"est_{k}": v for k, v in r["estimate"].items()})
             row.update({f"se_{k}": v for k, v in r["std_error"].items()})
@@ -985,6 +1032,9 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
                    help="run on a Dask distributed scheduler, e.g. tcp://head:8786")
     r.add_argument("--resume", action="store_true", help="continue a study in --out")
     r.add_argument("--fresh", action="store_true", help="discard the results in --out first")
+    r.add_argument("--allow-failures", action="store_true",
+                   help="exit 0 even when runs failed in the plant or by a bug of the "
+                        "identifier (default: exit 1; failed runs are listed per case)")
     r.set_defaults(func=cmd_run)
 
     i = sub.add_parser("identify", help="identify the LOES of a flight record (.csv, .mat, "
@@ -1283,6 +1333,12 @@ def main(argv=None) -> int:
         for line in str(exc).splitlines() or [type(exc).__name__]:
             print(f"loes-bench {args.command}: {line}", file=sys.stderr)
         return 2
+    except _IdentifierBug as exc:  # a bug keeps its traceback (STYLE.md), exit 1
+        import traceback
+
+        traceback.print_exception(exc.__cause__, file=sys.stderr)
+        print(f"loes-bench {args.command}: {exc}", file=sys.stderr)
+        return 1
     except BrokenPipeError:  # e.g. piped into head
         sys.stderr.close()
         return 0

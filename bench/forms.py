@@ -89,6 +89,10 @@ class Form:
     _from_coeffs: Callable
     _derived: Callable
     truth_criterion: str = TRUTH_CRITERION
+    minimum_phase: tuple[int, ...] = ()
+    """Outputs whose numerator has no zero in the right half plane (a sign condition the
+    bench's acceptance checks, ``bench.score.acceptance``): the q numerator's ``1/T_theta2 =
+    b0 / b1 > 0`` (MIL-STD-1797A 4.2.1.2)."""
 
     @property
     def n_outputs(self) -> int:
@@ -356,12 +360,12 @@ _BOUNDS = {
 
 
 def _form(name, description, source, outputs, params, num_orders, den_order, delays,
-          derived_names, polys, from_coeffs, derived) -> Form:
+          derived_names, polys, from_coeffs, derived, minimum_phase=()) -> Form:
     lower, upper = zip(*(_BOUNDS[p] for p in params), strict=True)
     return Form(name=name, description=description, source=source, outputs=outputs,
                 params=params, lower=lower, upper=upper, num_orders=num_orders,
                 den_order=den_order, delays=delays, derived_names=derived_names, _polys=polys,
-                _from_coeffs=from_coeffs, _derived=derived)
+                _from_coeffs=from_coeffs, _derived=derived, minimum_phase=minimum_phase)
 
 
 _ROLL_PARAMS = ("l_p", "t_r_s", "tau_p_s", "zeta_phi", "omega_phi_rad_s", "zeta_d",
@@ -373,7 +377,7 @@ FORMS: dict[str, Form] = {f.name: f for f in (
           f"{_APP_A}, 4.2.1.2 (q/Fes); seed paper eq. 1", ("q",), loes.PARAMS, (1,), 2,
           ("tau_s",), loes.DERIVED,
           lambda t: ([np.array([t[0], t[1]])], np.array([1.0, t[2], t[3]])),
-          _from_pitch, _pitch_derived),
+          _from_pitch, _pitch_derived, minimum_phase=(0,)),
     _form("nz", "normal acceleration: k_n / (s^2 + a1 s + a0) e^(-tau_n_s s)",
           f"{_APP_A}, 4.2.1.2 (nz/Fes)", ("nz",), ("k_n", "a1", "a0", "tau_n_s"), (0,), 2,
           ("tau_n_s",), ("zeta", "omega_rad_s"),
@@ -385,7 +389,7 @@ FORMS: dict[str, Form] = {f.name: f for f in (
           (*loes.DERIVED, "n_alpha_per_rad"),
           lambda t: ([np.array([t[0], t[1]]), np.array([t[5]])],
                      np.array([1.0, t[2], t[3]])),
-          _from_q_nz, _q_nz_derived),
+          _from_q_nz, _q_nz_derived, minimum_phase=(0,)),
     _form("p", "roll rate, first order: l_p / (s + 1/t_r_s) e^(-tau_p_s s)",
           "MIL-STD-1797A 4.5.1.1 (roll mode), 4.5.1.3 (roll time delay)", ("p",),
           ("l_p", "t_r_s", "tau_p_s"), (0,), 1, ("tau_p_s",), (),

@@ -148,7 +148,7 @@ def test_predicted_std_matches_monte_carlo(params):
     std estimate is about 6 %), at the F-14 scenario's base case (noise 0.10)."""
     sc = scenario.load(F14)
     cand = design._build(sc, params)
-    runs = [run_one(cand.prep, sc.seed, k) for k in range(150)]
+    runs = [run_one(cand.prep, sc.seed, k).to_row() for k in range(150)]
     stats = case_stats(runs, cand.prediction.truth)
     for key in design.ERROR_KEYS:
         ratio = cand.prediction.std[key] / stats[key]["std"]

@@ -15,6 +15,7 @@ from bench.identify import czt_eem_oem, fft_ls
 from bench.identify.base import Settings
 from bench.plants.tf import TfPlant
 from bench.record import Record
+from bench.score import acceptance
 
 SIDPAC = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sidpac_sst_sweep.csv"
 COLUMNS = ["--time", "time_s", "--input", "stick", "--output", "q_measured"]
@@ -30,19 +31,21 @@ def _record(u_kind="step", num=(1.0, 0.5), tau_s=0.5, noise=0.0):
     return Record(time_s=t, inputs=u, outputs=y, hold="zoh")
 
 
-def test_fft_ls_runaway_fit_is_not_converged():
+def test_fft_ls_runaway_fit_is_refused_by_the_bench():
     # second-order plant with a 0.5 s delay: the least squares from the fixed start runs away
-    # to poles far outside the band with its ftol satisfied; that is a failed fit
+    # to poles far outside the band with its ftol satisfied; fft-ls says its optimiser stopped,
+    # the bench's band rule refuses the estimate (bench.score.acceptance)
     est = fft_ls.identify(_record(), Settings())
     assert est.params["zeta"] > 10  # the runaway the issue saw, reproduced
-    assert not est.converged
-    assert loes.OUT_OF_BAND_REASON in est.reason
+    assert est.converged
+    decision = acceptance.judge(est, tau_max_s=2.0, record_s=30.0)
+    assert decision.refusal == "pole_outside_band" and "outside [0.1, 10] rad/s" in decision.detail
 
 
 def test_fft_ls_good_fit_stays_converged():
     # the same plant driven by a 3-2-1-1 is fitted exactly: the rule does not touch it
     est = fft_ls.identify(_record("3211"), Settings())
-    assert est.converged
+    assert est.converged and acceptance.judge(est, tau_max_s=2.0, record_s=30.0).accepted
     assert est.params["tau_s"] == pytest.approx(0.5, abs=0.01)
 
 
@@ -73,13 +76,25 @@ def test_failed_fit_exits_1_with_reason(capsys):
 
 
 @needs_sidpac
-def test_identify_prints_fit_quality_levels_and_bound_warning(capsys, tmp_path):
+def test_a_delay_on_tau_max_is_refused_with_the_bound_warning(capsys, tmp_path):
+    # the bench's rule: a delay at the user's upper bound is on an artificial bound (on_bound)
     rc = main(["identify", str(SIDPAC), *COLUMNS, "--tau-max", "0.1", "--category", "A",
+               "--n-alpha", "5", "--report", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert rc == 1
+    assert float(re.search(r"tau_s\s+(\S+)", out).group(1)) <= 0.1
+    assert "warning: tau_s 0.1 s is on its bound" in out
+    assert "refused: on_bound: tau_s 0.1 at or beyond tau_max_s 0.1" in err
+    html = (tmp_path / "identify.html").read_text()
+    assert "warning: tau_s 0.1 s is on its bound" in html
+
+
+@needs_sidpac
+def test_identify_prints_fit_quality_levels(capsys, tmp_path):
+    rc = main(["identify", str(SIDPAC), *COLUMNS, "--category", "A",
                "--n-alpha", "5", "--report", str(tmp_path)])
     out = capsys.readouterr().out
     assert rc == 0
-    assert float(re.search(r"tau_s\s+(\S+)", out).group(1)) <= 0.1
-    assert "warning: tau_s 0.1 s is on its bound" in out
     j = float(re.search(r"MIL-STD-1797A J = (\S+) against", out).group(1))
     md = (tmp_path / "identify.md").read_text()
     assert f"J = {j:.3g}" in md  # the printout's J is the report's J
@@ -88,7 +103,6 @@ def test_identify_prints_fit_quality_levels_and_bound_warning(capsys, tmp_path):
     assert "![" in md and "(identify_time.png)" in md and "(identify_bode.png)" in md
     html = (tmp_path / "identify.html").read_text()
     assert html.count("data:image/png;base64,") == 2
-    assert "warning: tau_s 0.1 s is on its bound" in html
 
 
 def test_help_shows_every_identify_default(capsys):

@@ -122,8 +122,8 @@ def test_a_worker_builds_the_plant_once_from_the_case(monkeypatch):
     built = prepare.plant_for(lean)
     assert built is not prep.plant and built is prepare.plant_for(lean)
     assert built.describe() == prep.plant.describe()
-    assert harness.run_one(lean, sc.seed, 3) | {"seconds": 0, "extra": {}} == \
-        harness.run_one(prep, sc.seed, 3) | {"seconds": 0, "extra": {}}
+    assert harness.run_one(lean, sc.seed, 3).to_row() | {"seconds": 0, "extra": {}} == \
+        harness.run_one(prep, sc.seed, 3).to_row() | {"seconds": 0, "extra": {}}
 
 
 def test_resume_completes_without_repeating(tmp_path):

@@ -379,7 +379,7 @@ def error_bar_ratios(method, excitation, seeds, tmp_path):
     out, converged = {}, {}
     for case in sc.cases:
         prep = prepare(case, sc.base_dir)
-        runs = [run_one(prep, sc.seed, k) for k in range(seeds)]
+        runs = [run_one(prep, sc.seed, k).to_row() for k in range(seeds)]
         stats = case_stats(runs, prep.truth.params)
         level = case.params["noise.level"]
         out[level] = {k: stats[k]["error_bar_ratio"] for k in STAT_KEYS}
@@ -408,18 +408,18 @@ def test_error_bar_ratios(method, excitation, tmp_path):
             assert low <= ratio <= high, (level, key, ratio)
 
 
-def test_cifer_mil_run_away_fit_is_not_converged(tmp_path):
+def test_cifer_mil_run_away_fit_is_refused_by_the_bench(tmp_path):
     # F-14 3-2-1-1 at 30 % white noise, run 119 of the error-bar scenario (one of 7 in its 200
     # runs): the least MIL-STD cost of its noisy response lies at a first-order lag with a long
-    # delay (a pole at ~4.6e4 rad/s), below the truth's cost; before the band rule it was
-    # called converged
+    # delay (a pole at ~4.6e4 rad/s), below the truth's cost; the optimiser stopped on its
+    # tolerance (cifer-mil reports that), and the bench's band rule refuses the estimate
     from bench.study.harness import run_one
 
     sc = _errorbar_scenario(tmp_path, cifer_mil.NAME, "3211")
     case = next(c for c in sc.cases if c.params["noise.level"] == 0.3)
     prep = prepare(case, sc.base_dir)
     row = run_one(prep, sc.seed, 119)
-    assert not row["converged"]
-    assert row["reason"].startswith(f"not converged: {loes.OUT_OF_BAND_REASON}: poles "), row
-    assert row["estimate"]["omega_rad_s"] > 10.0   # the estimate is kept, flagged
-    assert run_one(prep, sc.seed, 0)["converged"]  # a run near the truth still converges
+    assert row.identifier_converged and not row.accepted and row.failure is None
+    assert row.refusal == "pole_outside_band" and row.refusal_detail.startswith("poles "), row
+    assert row.estimate["omega_rad_s"] > 10.0   # the estimate is kept, refused
+    assert run_one(prep, sc.seed, 0).accepted  # a run near the truth still counts

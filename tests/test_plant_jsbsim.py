@@ -264,7 +264,7 @@ def test_noise_free_identification_matches_within_the_approximation(scenario_nam
         if case.noise["level"] != 0.0 or case.identify["method"] not in methods:
             continue
         prep = prepare(case, sc.base_dir)
-        row = harness.run_one(prep, sc.seed, 0)
+        row = harness.run_one(prep, sc.seed, 0).to_row()
         assert row["converged"], row["reason"]
         assert row["extra"]["fit_cost_J"] <= 2 * prep.truth.cost + 1, (case.label, row)
 
@@ -281,7 +281,7 @@ def test_fft_ls_on_the_doublet_is_a_poor_match(cache_dir):
     sc = scenario.load(ROOT / "scenarios" / "f16_doublet.toml")
     case = next(c for c in sc.cases if c.noise["level"] == 0 and c.identify["method"] == "fft-ls")
     prep = prepare(case, sc.base_dir)
-    row = harness.run_one(prep, sc.seed, 0)
+    row = harness.run_one(prep, sc.seed, 0).to_row()
     assert row["extra"]["fit_cost_J"] > 2 * prep.truth.cost + 1
 
 

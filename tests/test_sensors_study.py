@@ -109,7 +109,7 @@ def test_default_sensors_draw_exactly_add_noise():
     estimate is the estimate of add_noise's record (committed baselines rest on this)."""
     sc = _load(BASE + "[noise]\nlevel = 0.2\ninput_level = 0.05\n")
     prep = prepare(sc.cases[0], sc.base_dir)
-    row = harness.run_one(prep, sc.seed, 2)
+    row = harness.run_one(prep, sc.seed, 2).to_row()
     u, y = add_noise(run_rng(sc.seed, prep.case.record_key, 2), prep.clean.inputs,
                      prep.clean.outputs, 0.2, 0.05)
     est = czt_eem_oem.identify(Record(prep.time_s, u, y, prep.clean.hold), prep.case.settings)
@@ -117,7 +117,7 @@ def test_default_sensors_draw_exactly_add_noise():
     # [noise.input] level is the same sensor as v1's input_level
     same = _load(BASE + "[noise]\nlevel = 0.2\n[noise.input]\nlevel = 0.05\n")
     prep2 = prepare(same.cases[0], same.base_dir)
-    assert harness.run_one(prep2, sc.seed, 2)["estimate"] == row["estimate"]
+    assert harness.run_one(prep2, sc.seed, 2).estimate == row["estimate"]
 
 
 def test_sensor_keys_leave_v1_digests_and_record_keys():

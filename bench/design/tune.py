@@ -509,7 +509,7 @@ def _predicted_objective(cand, name, weights):
 
 
 def _monte_carlo(sc, cand, seeds, name, weights) -> dict:
-    runs = [run_one(cand.prep, sc.seed, k) for k in range(seeds)]
+    runs = [run_one(cand.prep, sc.seed, k).to_row() for k in range(seeds)]
     truth = cand.prediction.truth
     stats = case_stats(runs, truth)
     which = "std" if name == "relative-std" else "rmse"

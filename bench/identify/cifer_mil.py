@@ -38,11 +38,10 @@ fitting: the cost and its coherence weight), as NAVFIT/CIFER match a LOES.
    :mod:`bench.loes` (trust-region reflective where it would leave them), from the start of
    least cost among the equation error of ``czt-eem-oem`` on the response
    (:func:`bench.identify.czt_eem_oem.initial_values`) and a small grid of modal LOES.
-5. **Converged** only if the optimiser stopped on its tolerance at a stable LOES whose poles
-   lie inside the band (:func:`bench.loes.poles_in_band`, the rule of ``fft-ls``): on a noisy
-   3-2-1-1 the MIL-STD cost can have its least value at a LOES with one pole far above the
-   band, which the band's data do not determine; such a fit is reported not converged with
-   the reason and the poles.
+5. **Converged** says whether the optimiser stopped on its tolerance; whether the estimate
+   counts is the bench's rule (``bench.score.acceptance``): on a noisy 3-2-1-1 the MIL-STD
+   cost can have its least value at a LOES with one pole far above the band, which the band's
+   data do not determine; the bench refuses it (``pole_outside_band``, with the poles).
 
 Standard errors: ``theta`` minimises ``r^T r``, ``r = D (d(theta) - d)``, ``d`` the measured
 gains (dB) and phases (deg), ``D`` the cost's weights; to first order ``cov = (J^T J)^-1 J^T D
@@ -353,16 +352,8 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
     theta = sol.x
     cov = _covariance(sol.jac, np.sqrt(coherence_weight(coh)), resp["random_error"][keep],
                       resp["noise_rows"][keep])
-    converged = bool(sol.success) and loes.is_stable(theta)
+    converged = bool(sol.success)  # acceptance (stable, poles in the band) is the bench's
     reason = str(sol.message) if sol.success else f"not converged: {sol.message}"
-    if sol.success and not converged:
-        reason = loes.UNSTABLE_REASON
-    elif converged and not loes.poles_in_band(theta, settings.band_rad_s):
-        # a run-away fit (a pole at thousands of rad/s: a first-order lag with a long delay),
-        # whose noisy cost can lie below the truth's: the band's data do not determine it
-        converged = False
-        poles = ", ".join(f"{p:.4g}" for p in loes.poles_rad_s(theta))
-        reason = f"not converged: {loes.OUT_OF_BAND_REASON}: poles {poles} rad/s"
     extra["eem"] = dict(zip(loes.PARAMS, (float(x) for x in theta_eem), strict=True))
     extra["mean_coherence"] = float(np.mean(coh))
     return Estimate(method=NAME, theta=theta, std_theta=np.sqrt(np.clip(np.diag(cov), 0, None)),

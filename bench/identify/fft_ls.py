@@ -8,10 +8,10 @@
    equivalent systems; the seed paper's "least-squares based optimisation"), phase difference
    wrapped to (-180, 180], by ``scipy.optimize.least_squares`` (trust-region reflective), all
    five parameters free within the bench's common bounds (delay >= 0, a1 >= 0, a0 > 0).
-3. A fit is converged only if the optimiser stopped on its tolerance at a stable LOES whose
-   poles lie inside the band (:func:`bench.loes.poles_in_band`): from the fixed start the fit can
+3. ``converged`` says whether the optimiser stopped on its tolerance; whether the estimate
+   counts is the bench's rule (``bench.score.acceptance``): from the fixed start the fit can
    run away to a pole far outside the band (zeta in the hundreds) where the cost no longer
-   changes; that is a failed fit, not a result.
+   changes, and the bench refuses it (``pole_outside_band``), as it refuses an unstable one.
 4. Fixed starting values, independent of the data's dynamics: ``zeta = 0.7``, ``omega`` = the
    geometric centre of the band, ``1/T_theta2 = omega / 2``, ``tau = 0``; the gain starts at the
    value that matches the mean measured dB level, since a start ten orders of magnitude off is no
@@ -77,15 +77,8 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
     theta = sol.x
     p = len(theta)
     cov = _cluster_sandwich(sol.jac, sol.fun, len(omega), p)
-    converged = bool(sol.success) and loes.is_stable(theta)
+    converged = bool(sol.success)  # acceptance (stable, poles in the band) is the bench's
     reason = sol.message if sol.success else f"not converged: {sol.message}"
-    if sol.success and not converged:
-        reason = loes.UNSTABLE_REASON
-    elif converged and not loes.poles_in_band(theta, settings.band_rad_s):
-        # a least-squares optimum that ran away (zeta in the hundreds): stalled, not converged
-        converged = False
-        poles = ", ".join(f"{p:.4g}" for p in loes.poles_rad_s(theta))
-        reason = f"not converged: {loes.OUT_OF_BAND_REASON}: poles {poles} rad/s"
     return Estimate(method=NAME, theta=theta, std_theta=np.sqrt(np.clip(np.diag(cov), 0, None)),
                     cov=cov, cost=float(sol.fun @ sol.fun), iterations=int(sol.nfev),
                     converged=converged, reason=str(reason),

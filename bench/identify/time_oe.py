@@ -21,7 +21,7 @@ NASA SIDPAC's ``oe``:
    ``dy/da0 = -(b1 z' + b0 z)``, ``dy/dtau = -dy/dt``.
 4. **Fit**: Gauss-Newton with Levenberg-Marquardt damping (``scipy.optimize.least_squares``,
    trust-region reflective) of ``sum_k (y_k - y(t_k))^2`` within the bounds of
-   :mod:`bench.loes` (delay >= 0, a1 >= 0, a0 > 0).
+   :mod:`bench.loes` (``bench.loes.bounds``: delay in ``[0, tau_max_s]``, a1 >= 0, a0 > 0).
 5. **Record not at rest** (``end_terms`` "on", or "auto" by
    :func:`~bench.identify.czt_eem_oem.needs_end_terms`): the free response of the initial state,
    ``(p1 s + p0) / (s^2 + a1 s + a0)`` (undelayed), and an output bias ``c`` are fitted as well;
@@ -231,7 +231,7 @@ def covariances(sens, resid):
 _LOWER = np.concatenate([loes.LOWER, np.full(_N_END, -np.inf)])
 
 
-def _fit(record, theta0, use_ends, max_iter):
+def _fit(record, theta0, use_ends, max_iter, tau_max_s):
     cache = {}
 
     def model(x):
@@ -244,9 +244,11 @@ def _fit(record, theta0, use_ends, max_iter):
         return cache[key]
 
     lower = _LOWER[: len(theta0)]
-    start = np.maximum(theta0, lower)
+    upper = np.concatenate([loes.bounds(tau_max_s)[1], np.full(_N_END, np.inf)])[: len(theta0)]
+    upper = np.maximum(upper, lower + 1e-12)  # tau_max_s = 0: a delay held at 0
+    start = np.clip(theta0, lower, upper)
     return scipy.optimize.least_squares(lambda x: model(x)[0], start,
-                                        jac=lambda x: -model(x)[1], bounds=(lower, np.inf),
+                                        jac=lambda x: -model(x)[1], bounds=(lower, upper),
                                         method="trf", x_scale="jac", max_nfev=max_iter,
                                         ftol=1e-10, xtol=1e-10, gtol=1e-10)
 
@@ -265,13 +267,12 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
     t_end = record.duration_s if use_ends else None
     eem = initial_values(u_tr, y_tr, omega, tau_grid, t_end, settings.band_rad_s)
     theta0 = np.concatenate([eem[:5], [0.0, 0.0, bias0]]) if use_ends else eem[:5]
-    sol = _fit(record, theta0, use_ends, int(_setting(settings, "max_iter")))
+    sol = _fit(record, theta0, use_ends, int(_setting(settings, "max_iter")),
+               settings.tau_max_s)
     theta, resid, sens = sol.x, sol.fun, -sol.jac
     white, coloured = covariances(sens, resid)
-    converged = bool(sol.success) and loes.is_stable(theta[:5])
+    converged = bool(sol.success)  # acceptance (stability, bounds) is the bench's
     reason = str(sol.message) if sol.success else f"not converged: {sol.message}"
-    if sol.success and not converged:
-        reason = loes.UNSTABLE_REASON
     kind = colcov.choice(settings)
     cov = coloured if kind == "coloured" else white
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))

@@ -34,6 +34,7 @@ from bench.report.blocks import (
 from bench.report.labels import QUANTITIES, case_name
 from bench.report.league import headline, league, league_blocks, write_league_plot
 from bench.report.plotting import pyplot, save_figure
+from bench.report.runs import acceptance_blocks, write_runs_csv
 from bench.score.stats import STAT_KEYS, TABLE2_KEYS, std_rel_se
 from bench.study.results import result_document
 from bench.study.store import Store
@@ -87,7 +88,8 @@ def _conditions(doc) -> Bullets:
              "Noise: white Gaussian on the measured output, std = level x RMS of the clean "
              "output over the record; the same unit draws are scaled for every level and seen "
              "by both methods.",
-             spans("Statistics over converged runs only; ", code("±"),
+             spans("Statistics over accepted runs only (the acceptance rule, below); ",
+                   code("±"),
                    " is the Monte Carlo standard deviation.")]
     prov = doc.get("provenance") or {}
     pk = prov.get("packages", {})
@@ -462,8 +464,8 @@ def report_blocks(store: Store, doc: dict | None = None) -> list:
     layout, title, paper_reference = _report_settings(store.meta())
     comparison = league_blocks(league(store, doc))
     if layout == "table2":
-        return _table2(doc, title, paper_reference)[0] + comparison
-    return _summary_blocks(doc, title) + comparison
+        return _table2(doc, title, paper_reference)[0] + acceptance_blocks(doc) + comparison
+    return _summary_blocks(doc, title) + acceptance_blocks(doc) + comparison
 
 
 # --- plots -----------------------------------------------------------------------------------
@@ -553,7 +555,7 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
     written = []
     table = league(store, doc)
     comparison = league_blocks(table)
-    main = _summary_blocks(doc, title) + comparison
+    main = _summary_blocks(doc, title) + acceptance_blocks(doc) + comparison
     from bench.report.page import level_blocks
     from bench.score import fq
 
@@ -562,10 +564,10 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
     p.write_text(to_markdown(main + level_blocks(evaluation)))  # the HTML has them as tables
     written.append(p)
     _write_csv(out_dir / "summary.csv", _case_rows(doc))
-    written.append(out_dir / "summary.csv")
+    written += [out_dir / "summary.csv", write_runs_csv(store, out_dir)]
     if layout == "table2":
         main, rows, claims = _table2(doc, title, paper_reference)
-        main = main + comparison
+        main = main + acceptance_blocks(doc) + comparison
         (out_dir / "table2.md").write_text(to_markdown(main))
         _write_csv(out_dir / "table2.csv", rows)
         (out_dir / "table2.json").write_text(json.dumps(

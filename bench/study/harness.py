@@ -22,10 +22,10 @@ not change with the weather.
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import sys
 import time
+import traceback
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
@@ -38,10 +38,11 @@ from bench.identify import reference
 from bench.noise import Sensor, measure, measure_record, run_rng
 from bench.pilot import closed_loop
 from bench.record import Record
+from bench.score import acceptance
 from bench.score.n_alpha import flight_condition_doc
 from bench.study.prepare import NO_CRLB_IN_TURBULENCE, Prepared, plant_for, prepare_all
 from bench.study.results import provenance
-from bench.study.store import SCHEMA_VERSION, STORE_NAME, Store, StoreError
+from bench.study.store import SCHEMA_VERSION, SIMULATION, STORE_NAME, RunResult, Store, StoreError
 from bench.turbulence import Turbulence, draw_seed, gust_history
 
 __all__ = ["run_one", "run_study", "open_store", "check_scheduler", "default_workers",
@@ -118,53 +119,78 @@ def _identify(record: Record, case):
     return identifier(record, case.settings)
 
 
-def run_one(prep: Prepared, seed: int, run_index: int) -> dict:
+def run_one(prep: Prepared, seed: int, run_index: int) -> RunResult:
     """One identification of one noisy record (flown in its own turbulence when the case has
-    any); never raises for a failed fit or a failed simulation."""
+    any), judged by the bench's acceptance rule (:func:`bench.score.acceptance.judge`).
+
+    Never raises for a run: a failed simulation (:class:`~bench.errors.BenchError` from the
+    plant) is a failed run with its reason (``failure = "simulation"``); a documented failure
+    of the identifier (a :class:`~bench.errors.BenchError`, or an estimate it marks not
+    converged) is ``identifier_failed``; any other exception inside the identifier (a
+    ``ValueError``, ``TypeError``, ``IndexError``... of its code; numpy's ``LinAlgError`` too,
+    which a shipped identifier catches and reports itself) is a ``bug``, stored with its
+    traceback. A refused estimate keeps its values.
+    """
     case = prep.case
     rng = run_rng(seed, case.record_key, run_index)
     method = case.identify["method"]
+    result = RunResult(case.index, run_index, method)
     t0 = time.perf_counter()
     try:
         sim = _flown(prep, rng)
     except BenchError as exc:
-        return _row(case, run_index, method, f"failed: simulation: {exc}",
-                    seconds=time.perf_counter() - t0)
+        return dataclasses.replace(result, failure=SIMULATION,
+                                   reason=f"failed: simulation: {exc}",
+                                   seconds=time.perf_counter() - t0)
     flown_s = time.perf_counter() - t0
     record = _measured(rng, prep, sim)
     t0 = time.perf_counter()
     try:
         est = _identify(record, case)
         seconds = time.perf_counter() - t0
-        doc = est.to_dict()
-        estimate, std_error = doc["estimate"], doc["std_error"]
-        converged, reason, cost, iters = est.converged, est.reason, est.cost, est.iterations
-        extra = {k: v for k, v in doc.items()
-                 if k not in ("estimate", "std_error", "schema_version", "method", "band_rad_s",
-                              "converged", "reason", "cost", "iterations")}
-        if not case.calm:
-            extra["simulate_seconds"] = flown_s
-        if np.all(np.isfinite(est.theta)):
-            # fit quality beside parameter error: MIL-STD J against the plant's response
-            fit_j = (loes.mil_std_cost(est.theta, prep.truth_omega, prep.truth_response)
-                     if est.form == forms.DEFAULT_FORM else forms.get(est.form).mil_std_cost(
-                         est.theta, prep.truth_omega, prep.truth_response))
-            extra["fit_cost_J"] = fit_j
-            extra["fit_cost_ratio"] = fit_j / prep.truth.cost if prep.truth.cost > 0 else None
-    except (BenchError, np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
-        return _row(case, run_index, method, f"failed: {exc}",
-                    seconds=time.perf_counter() - t0)
-    return _row(case, run_index, method, reason, converged, estimate, std_error, cost, iters,
-                seconds, extra)
+        result = _judged(result, est, prep, record, seconds)
+    except BenchError as exc:
+        decision = acceptance.failure(acceptance.IDENTIFIER_FAILED, exc)
+        return dataclasses.replace(result, refusal=decision.refusal, reason=f"failed: {exc}",
+                                   refusal_detail=decision.detail,
+                                   failure=acceptance.IDENTIFIER_FAILED,
+                                   seconds=time.perf_counter() - t0)
+    except Exception as exc:  # noqa: BLE001 - an undocumented exception is a bug: kept, loud
+        decision = acceptance.failure(acceptance.BUG, f"{type(exc).__name__}: {exc}")
+        return dataclasses.replace(result, refusal=decision.refusal,
+                                   refusal_detail=decision.detail, failure=acceptance.BUG,
+                                   reason=f"failed: bug: {decision.detail}",
+                                   traceback=traceback.format_exc(),
+                                   seconds=time.perf_counter() - t0)
+    if not case.calm:
+        result.extra["simulate_seconds"] = flown_s
+    return result
 
 
-def _row(case, run_index, method, reason, converged=False, estimate=None, std_error=None,
-         cost=None, iterations=0, seconds=0.0, extra=None) -> dict:
-    return {"case_index": case.index, "run_index": run_index, "method": method,
-            "converged": bool(converged), "reason": reason, "estimate": estimate or {},
-            "std_error": std_error or {}, "cost": None if cost is None or not math.isfinite(cost)
-            else float(cost), "iterations": int(iterations), "seconds": seconds,
-            "extra": extra or {}}
+def _judged(result: RunResult, est, prep: Prepared, record: Record, seconds) -> RunResult:
+    """``result`` filled from the estimate and the bench's decision on it."""
+    case = prep.case
+    doc = est.to_dict()
+    decision = acceptance.judge(est, tau_max_s=case.settings.tau_max_s,
+                                record_s=record.duration_s, band_rad_s=case.settings.band_rad_s)
+    extra = {k: v for k, v in doc.items()
+             if k not in ("estimate", "std_error", "schema_version", "method", "band_rad_s",
+                          "converged", "reason", "cost", "iterations")}
+    extra["identifier_converged"] = bool(est.converged)
+    if np.all(np.isfinite(est.theta)):
+        # fit quality beside parameter error: MIL-STD J against the plant's response
+        fit_j = (loes.mil_std_cost(est.theta, prep.truth_omega, prep.truth_response)
+                 if est.form == forms.DEFAULT_FORM else forms.get(est.form).mil_std_cost(
+                     est.theta, prep.truth_omega, prep.truth_response))
+        extra["fit_cost_J"] = fit_j
+        extra["fit_cost_ratio"] = fit_j / prep.truth.cost if prep.truth.cost > 0 else None
+    failed = decision.refusal == acceptance.IDENTIFIER_FAILED
+    return dataclasses.replace(
+        result, accepted=decision.accepted, refusal=decision.refusal,
+        refusal_detail=decision.detail, identifier_converged=bool(est.converged),
+        failure=acceptance.IDENTIFIER_FAILED if failed else None, reason=str(est.reason),
+        estimate=doc["estimate"], std_error=doc["std_error"], cost=est.cost,
+        iterations=est.iterations, seconds=seconds, extra=extra)
 
 
 # Workers get every case's prepared data from the main process (clean record, truth, bound),
@@ -195,12 +221,12 @@ def _die_with_parent():
         pass
 
 
-def _chunk(preps, seed, case_index: int, run_indices: list[int]) -> list[dict]:
+def _chunk(preps, seed, case_index: int, run_indices: list[int]) -> list[RunResult]:
     prep = preps[case_index]
     return [run_one(prep, seed, k) for k in run_indices]
 
 
-def _worker_chunk(case_index: int, run_indices: list[int]) -> list[dict]:
+def _worker_chunk(case_index: int, run_indices: list[int]) -> list[RunResult]:
     return _chunk(_WORKER["preps"], _WORKER["seed"], case_index, run_indices)
 
 

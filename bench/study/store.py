@@ -1,25 +1,35 @@
 """The result store: one SQLite database (WAL) per study, written run by run as results arrive.
 
 Tables: ``meta`` (schema version, scenario name and digest, provenance), ``cases`` (params,
-truth) and ``runs`` (one row per case x seed, primary key ``(case_index, run_index)``, so a resumed
-study can neither repeat nor duplicate a run). Reports and exports read only this store.
+truth) and ``runs`` (one :class:`RunResult` per case x seed, primary key ``(case_index,
+run_index)``, so a resumed study can neither repeat nor duplicate a run). Reports and exports read
+only this store.
+
+Schema 2 (this one) adds the bench's acceptance (``bench.score.acceptance``) to each run:
+``accepted``, ``refusal``, ``refusal_detail``, the identifier's own ``identifier_converged``, the
+run's ``failure`` (``"simulation"``, ``"identifier_failed"``, ``"bug"`` or none) and a bug's
+``traceback``; a store of schema 1 is refused with a message naming it.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import sqlite3
 from contextlib import closing
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
 from bench.errors import BenchError
 
-__all__ = ["Store", "STORE_NAME", "SCHEMA_VERSION"]
+__all__ = ["Store", "STORE_NAME", "SCHEMA_VERSION", "RunResult", "SIMULATION"]
 
 STORE_NAME = "results.sqlite"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+SIMULATION = "simulation"
+"""``RunResult.failure`` of a run whose plant could not be simulated."""
 
 _DDL = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -28,15 +38,93 @@ CREATE TABLE IF NOT EXISTS cases (
     record_key TEXT NOT NULL, truth TEXT NOT NULL, info TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS runs (
     case_index INTEGER NOT NULL, run_index INTEGER NOT NULL, method TEXT NOT NULL,
-    converged INTEGER NOT NULL, reason TEXT NOT NULL, estimate TEXT NOT NULL,
-    std_error TEXT NOT NULL, cost REAL, iterations INTEGER, seconds REAL NOT NULL,
-    extra TEXT NOT NULL, PRIMARY KEY (case_index, run_index));
+    accepted INTEGER NOT NULL, refusal TEXT, refusal_detail TEXT NOT NULL,
+    identifier_converged INTEGER NOT NULL, failure TEXT, reason TEXT NOT NULL,
+    estimate TEXT NOT NULL, std_error TEXT NOT NULL, cost REAL, iterations INTEGER,
+    seconds REAL NOT NULL, extra TEXT NOT NULL, traceback TEXT,
+    PRIMARY KEY (case_index, run_index));
 CREATE TABLE IF NOT EXISTS arrays (name TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
 
 
 class StoreError(BenchError, ValueError):
     """The store at a path belongs to another study or is not a store."""
+
+
+_JSON_FIELDS = ("estimate", "std_error", "extra")
+
+
+@dataclass
+class RunResult:
+    """One Monte Carlo run as stored: the identifier's estimate, how its fit ended, and the
+    bench's decision on it (``bench.score.acceptance``).
+
+    Attributes
+    ----------
+    case_index, run_index : int
+        The run's case and seed index.
+    method : str
+        The identifier.
+    accepted : bool
+        The estimate counts (statistics, levels, reports); the row's ``converged`` is this,
+        its meaning in ``run --json`` (runs whose estimates count).
+    refusal, refusal_detail : str or None, str
+        The acceptance category when not accepted (``bench.score.acceptance.CATEGORIES``) and
+        one line with the values; None and "" for a simulation failure, which has no
+        estimate to judge.
+    identifier_converged : bool
+        The identifier's own termination flag (``Estimate.converged``).
+    failure : str or None
+        ``"simulation"``, ``"identifier_failed"`` or ``"bug"`` for a run that produced no
+        estimate the rule could judge; None otherwise (a refused estimate is not a failure).
+    reason : str
+        The identifier's own termination reason, or what failed.
+    estimate, std_error, extra : dict
+        As ``identify --json`` (refused runs keep theirs).
+    cost, iterations, seconds : float or None, int, float
+    traceback : str or None
+        The traceback of a ``bug``.
+    """
+
+    case_index: int
+    run_index: int
+    method: str
+    accepted: bool = False
+    refusal: str | None = None
+    refusal_detail: str = ""
+    identifier_converged: bool = False
+    failure: str | None = None
+    reason: str = ""
+    estimate: dict = field(default_factory=dict)
+    std_error: dict = field(default_factory=dict)
+    cost: float | None = None
+    iterations: int = 0
+    seconds: float = 0.0
+    extra: dict = field(default_factory=dict)
+    traceback: str | None = None
+
+    def __post_init__(self):
+        self.accepted = bool(self.accepted)
+        self.identifier_converged = bool(self.identifier_converged)
+        self.iterations = int(self.iterations)
+        if self.cost is not None:
+            self.cost = float(self.cost) if math.isfinite(self.cost) else None
+
+    def to_row(self) -> dict:
+        """The row dict readers use (``converged`` is ``accepted``)."""
+        return {**asdict(self), "converged": self.accepted}
+
+    @classmethod
+    def from_row(cls, row: dict) -> RunResult:
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in row.items() if k in names})
+
+    def _values(self) -> tuple:
+        return tuple(json.dumps(getattr(self, f.name)) if f.name in _JSON_FIELDS
+                     else getattr(self, f.name) for f in fields(self))
+
+
+_COLUMNS = tuple(f.name for f in fields(RunResult))
 
 
 class Store:
@@ -61,7 +149,13 @@ class Store:
             path = path / STORE_NAME
         if not path.exists():
             raise StoreError(f"{path}: no result store (run a study with --out first)")
-        return cls(path)
+        store = cls(path)
+        version = store.meta().get("schema_version")
+        if version != SCHEMA_VERSION:
+            store.close()
+            raise StoreError(f"{path}: schema_version: a store of schema {version}, this bench "
+                             f"reads {SCHEMA_VERSION}; rerun the study with --fresh")
+        return store
 
     def close(self):
         self._con.close()
@@ -113,25 +207,26 @@ class Store:
         with closing(self._con.execute("SELECT case_index, run_index FROM runs")) as cur:
             return {(a, b) for a, b in cur}
 
-    def put_runs(self, rows: list[dict]):
+    def put_runs(self, runs: list[RunResult]):
         """Write finished runs in one transaction (a run already stored is kept as it is)."""
         with self._con:
             self._con.executemany(
-                "INSERT OR IGNORE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                [(r["case_index"], r["run_index"], r["method"], int(r["converged"]),
-                  r["reason"], json.dumps(r["estimate"]), json.dumps(r["std_error"]),
-                  r["cost"], r["iterations"], r["seconds"], json.dumps(r["extra"]))
-                 for r in rows])
+                f"INSERT OR IGNORE INTO runs ({', '.join(_COLUMNS)}) VALUES "
+                f"({', '.join('?' * len(_COLUMNS))})", [r._values() for r in runs])
 
-    def runs(self, case_index: int | None = None) -> list[dict]:
-        sql = "SELECT * FROM runs"
+    def run_results(self, case_index: int | None = None) -> list[RunResult]:
+        """The stored runs as :class:`RunResult`, in case and run order."""
+        sql = f"SELECT {', '.join(_COLUMNS)} FROM runs"
         args: tuple = ()
         if case_index is not None:
             sql += " WHERE case_index = ?"
             args = (case_index,)
         sql += " ORDER BY case_index, run_index"
         with closing(self._con.execute(sql, args)) as cur:
-            return [{"case_index": r[0], "run_index": r[1], "method": r[2],
-                     "converged": bool(r[3]), "reason": r[4], "estimate": json.loads(r[5]),
-                     "std_error": json.loads(r[6]), "cost": r[7], "iterations": r[8],
-                     "seconds": r[9], "extra": json.loads(r[10])} for r in cur]
+            return [RunResult(**{c: json.loads(v) if c in _JSON_FIELDS else v
+                                 for c, v in zip(_COLUMNS, r, strict=True)}) for r in cur]
+
+    def runs(self, case_index: int | None = None) -> list[dict]:
+        """The stored runs as row dicts (:meth:`RunResult.to_row`: ``converged`` is
+        ``accepted``), in case and run order."""
+        return [r.to_row() for r in self.run_results(case_index)]

@@ -118,7 +118,7 @@ def _turbulence_run_cost(n_runs: int, jsbsim: bool) -> dict:
                 t0 = time.perf_counter()
                 row = harness.run_one(prep, sc.seed, k)
                 times.append(1e3 * (time.perf_counter() - t0))
-            sim_ms.append(1e3 * row["extra"].get("simulate_seconds", float("nan")))
+            sim_ms.append(1e3 * row.extra.get("simulate_seconds", float("nan")))
         out[name] = {"calm_ms": statistics.median(calm_ms),
                      "turbulent_ms": statistics.median(turb_ms),
                      "simulate_ms": statistics.median(sim_ms), "runs": n_runs}
