@@ -47,7 +47,9 @@ The checks, in the order a refusal names the first one broken:
     none, beta's ``b1_beta s + b0_beta``, the roll dipole) declare nothing.
 ``bad_standard_error``
     A standard error of a free parameter that is not finite or not positive: the estimate's
-    error bar is undefined.
+    error bar is undefined. A delay with a standard error of exactly 0 is one the identifier
+    held fixed (a delay known beforehand, as SIDPAC lets a user fix it): not estimated, so it
+    has no error bar to judge.
 
 Two more categories come from :func:`failure`, not from an estimate: ``identifier_failed``
 for a documented failure raised while identifying (:class:`~bench.errors.BenchError`), and
@@ -204,7 +206,7 @@ def _delays(form, theta, record_s):
 
 
 def _fixed(lo, hi) -> bool:
-    return hi - lo <= BOUND_TOL * max(1.0, abs(lo))
+    return bool(np.isfinite(lo) and np.isfinite(hi) and hi - lo <= BOUND_TOL * max(1.0, abs(lo)))
 
 
 def _bounds(form, theta, tau_max_s):
@@ -247,8 +249,10 @@ def _zeros(form, theta):
 
 def _std(form, theta, std, tau_max_s):
     lower, upper = form.bounds(tau_max_s)
+    delays = set(form.delay_index)
     bad = [i for i, s in enumerate(std)
-           if not _fixed(lower[i], upper[i]) and not (np.isfinite(s) and s > 0)]
+           if not _fixed(lower[i], upper[i]) and not (i in delays and s == 0.0)
+           and not (np.isfinite(s) and s > 0)]
     if bad:
         return _refused("bad_standard_error", ", ".join(
             f"std_error {form.params[i]} {std[i]}" for i in bad))
