@@ -38,7 +38,7 @@ from bench.report.page import write_html
 from bench.score import fq
 from bench.study import harness
 from bench.study.results import result_document
-from bench.study.store import Store
+from bench.study.store import SCHEMA_VERSION, RunResult, Store
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -69,7 +69,8 @@ RUNS = [  # (converged, changes to GOOD, expected overall Level or None = not ju
 
 def _hand_made_store(path: Path, flight_condition=F14_CONDITION, plant=True) -> Store:
     store = Store(path / "results.sqlite")
-    store.set_meta({"schema_version": 1, "scenario": "hand-made", "scenario_digest": "0",
+    store.set_meta({"schema_version": SCHEMA_VERSION, "scenario": "hand-made",
+                    "scenario_digest": "0",
                     "seed": 0, "seeds": len(RUNS), "report": {}, "description": "unit test",
                     "provenance": {}})
     truth = {**_loes_dict(**GOOD), "cost": 0.0, "criterion": "values"}
@@ -85,9 +86,11 @@ def _hand_made_store(path: Path, flight_condition=F14_CONDITION, plant=True) -> 
     rows = []
     for k, (converged, changes, _) in enumerate(RUNS):
         est = _loes_dict(**{**GOOD, **changes})
-        rows.append({"case_index": 0, "run_index": k, "method": "czt-eem-oem",
-                     "converged": converged, "reason": "", "estimate": est, "std_error": {},
-                     "cost": 0.0, "iterations": 1, "seconds": 0.01, "extra": {}})
+        rows.append(RunResult(0, k, "czt-eem-oem", accepted=converged,
+                              refusal=None if converged else "identifier_failed",
+                              failure=None if converged else "identifier_failed",
+                              identifier_converged=converged, estimate=est, cost=0.0,
+                              iterations=1, seconds=0.01))
     store.put_runs(rows)
     return store
 

@@ -17,7 +17,7 @@ from bench.report import league as lg
 from bench.report import tables as report
 from bench.report.labels import case_words
 from bench.score.stats import std_rel_se
-from bench.study.store import Store
+from bench.study.store import SCHEMA_VERSION, RunResult, Store
 
 TRUTH = {"zeta": 0.7, "omega": 2.0, "inv_t": 1.0, "tau": 0.05}
 # per method: (converged, zeta, zeta's standard error) of runs 0..3; omega, tau and 1/T_theta2
@@ -36,7 +36,8 @@ def _loes_dict(zeta, omega, inv_t, tau):
 
 def _hand_made_store(path: Path, runs=RUNS) -> Store:
     store = Store(path / "results.sqlite")
-    store.set_meta({"schema_version": 1, "scenario": "hand-made", "scenario_digest": "0",
+    store.set_meta({"schema_version": SCHEMA_VERSION, "scenario": "hand-made",
+                    "scenario_digest": "0",
                     "seed": 0, "seeds": 4, "report": {}, "provenance": {}})
     truth = {**_loes_dict(**TRUTH), "cost": 1.0, "criterion": "values"}
     cases = [({"excitation": "3211", "noise.level": 0.2, "identify.method": m}, m)
@@ -51,11 +52,14 @@ def _hand_made_store(path: Path, runs=RUNS) -> Store:
             est = _loes_dict(**{**TRUTH, "zeta": zeta}) if converged else {}
             std_error = ({"zeta": se, "omega_rad_s": 0.02, "tau_s": 5e-4,
                           "inv_t_theta2_rad_s": 0.01} if converged else {})
-            rows.append({"case_index": i, "run_index": k, "method": method,
-                         "converged": converged, "reason": "" if converged else "failed: test",
-                         "estimate": est, "std_error": std_error, "cost": 0.0,
-                         "iterations": 1, "seconds": 0.001 * (k + 1),
-                         "extra": {"fit_cost_ratio": 1.0 + k} if converged else {}})
+            rows.append(RunResult(i, k, method, accepted=converged,
+                                  refusal=None if converged else "identifier_failed",
+                                  failure=None if converged else "identifier_failed",
+                                  identifier_converged=converged,
+                                  reason="" if converged else "failed: test", estimate=est,
+                                  std_error=std_error, cost=0.0, iterations=1,
+                                  seconds=0.001 * (k + 1),
+                                  extra={"fit_cost_ratio": 1.0 + k} if converged else {}))
     store.put_runs(rows)
     return store
 

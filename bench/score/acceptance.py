@@ -217,7 +217,8 @@ def _bounds(form, theta, tau_max_s):
         if _fixed(lo, hi):
             continue
         if i not in delays and np.isfinite(lo) and x - lo <= BOUND_TOL * max(1.0, abs(lo)):
-            hits.append(f"{form.params[i]} {_g(x)} at its lower bound {_g(lo)}")
+            hits.append(f"{form.params[i]} {_g(x)} at its lower bound {_g(lo)} (within "
+                        f"{_g(BOUND_TOL * max(1.0, abs(lo)))})")
         if np.isfinite(hi) and hi - x <= BOUND_TOL * max(1.0, abs(hi)):
             what = "tau_max_s" if i in delays else "its upper bound"
             hits.append(f"{form.params[i]} {_g(x)} at or beyond {what} {_g(hi)}")

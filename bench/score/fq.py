@@ -16,8 +16,9 @@ from its own 1/T_theta2, so a scattered 1/T_theta2 scatters CAP.
 A case without a usable flight condition (no category; Category C without a class; neither
 n/alpha nor airspeed) is not judged, and says why (``skipped``).
 
-Every run is counted: a converged run gets a Level (an unstable or non-minimum-phase fit is Level 4
-with a fixed ``reason``), a run without a fit (not converged, or no finite estimate) is the
+Every run is counted: a run whose estimate counts (``converged``: accepted by the bench's rule,
+``bench.score.acceptance``) gets a Level (a fit the verdict cannot judge is Level 4 with a fixed
+``reason``), a run without a fit (refused by that rule, failed, or no finite estimate) is the
 separate ``no_fit`` share, so the shares of a case add up to 1 over all its runs.
 
 Beside the LOES verdict, the LOES-free pitch criteria (:mod:`bench.score.bandwidth`):

@@ -34,6 +34,7 @@ from bench.identify.base import Settings
 from bench.inputs import make_input
 from bench.noise import Sensor, measure, run_rng
 from bench.record import Record
+from bench.score import acceptance
 from bench.score.truth import form_truth
 
 __all__ = ["PLANTS", "EXCITATIONS", "measure_case", "main"]
@@ -124,7 +125,9 @@ def _monte_carlo(identify, settings, sim, form, record_key: str, seeds: int, lev
     for k in range(seeds):
         est = identify(_measured(run_rng(SEED, record_key, k), sim, level), settings)
         runs.append(est)
-    ok = [e for e in runs if e.converged and np.all(np.isfinite(e.theta))]
+    record_s = float(sim.time_s[-1] - sim.time_s[0])
+    ok = [e for e in runs if acceptance.judge(e, tau_max_s=settings.tau_max_s,
+                                              record_s=record_s).accepted]
     stats = {}
     for i, key in enumerate(form.params):
         x = np.array([e.theta[i] for e in ok])
