@@ -377,3 +377,38 @@ def test_identify_refuses_a_doctored_estimate_and_shows_a_bug(site, tmp_path):
     assert "Traceback (most recent call last)" in bug.stderr
     assert "IndexError: list index out of range" in bug.stderr
     assert "refused: bug: identifier 'doctored' raised IndexError" in bug.stderr
+
+
+@pytest.mark.slow
+def test_runs_failed_in_the_plant_are_loud(tmp_path, monkeypatch, capsys):
+    # the plant of every odd run fails to simulate (as a JSBSim trim or an FMU step would, a
+    # PlantError): the study finishes, names the count and the first reason, exits 1
+    from bench import cli
+    from bench.errors import PlantError
+    from bench.study import harness
+
+    flown = harness._flown
+
+    def failing(prep, rng):  # the run's SeedSequence entropy is [seed, record, run_index]
+        if rng.bit_generator.seed_seq.entropy[-1] % 2 == 1:
+            raise PlantError("the plant diverged (test)")
+        return flown(prep, rng)
+
+    monkeypatch.setattr(harness, "_flown", failing)
+    path = tmp_path / "s.toml"
+    path.write_text(SCENARIO.format(seeds=4, doctors='["none"]').replace(
+        'method = "doctored"', 'method = "czt-eem-oem"').replace(
+        '"identify.doctor" = ["none"]', '"noise.level" = [0.1]'))
+    out = tmp_path / "out"
+    assert cli.main(["run", str(path), "--out", str(out), "--workers", "1"]) == 1
+    err = capsys.readouterr().err
+    doc = json.loads((out / "results.json").read_text())
+    failed = doc["cases"][0]["failed_runs"]
+    assert failed["kinds"] == {"simulation": 2} and failed["loud"] == 2
+    assert ("2 of 4 runs failed (simulation 2); first: failed: simulation: the plant diverged "
+            "(test)") in err
+    assert "runs failed (simulation): exit 1" in err
+    assert doc["cases"][0]["refused"] == {}      # no estimate to refuse: a failure
+    assert "(FAILED RUNS)" in (out / "summary.md").read_text()
+    assert cli.main(["run", str(path), "--out", str(out), "--workers", "1", "--fresh",
+                     "--allow-failures"]) == 0
