@@ -412,3 +412,24 @@ def test_runs_failed_in_the_plant_are_loud(tmp_path, monkeypatch, capsys):
     assert "(FAILED RUNS)" in (out / "summary.md").read_text()
     assert cli.main(["run", str(path), "--out", str(out), "--workers", "1", "--fresh",
                      "--allow-failures"]) == 0
+
+
+def test_time_oe_respects_tau_max():
+    # time-oe used to fit its delay unbounded (--tau-max ignored): a 0.19 s plant delay with
+    # tau_max_s = 0.1 now stops on the bound, and the bench refuses that estimate (on_bound)
+    from bench import inputs
+    from bench.identify import time_oe
+    from bench.identify.base import Settings
+    from bench.record import Record
+
+    t = np.arange(0, 30, 1 / 32)
+    u = inputs.three_two_one_one(t, 1.0, 1.5, 1.0)
+    y = tf.build({"kind": "tf", "num": [1.0, 0.5], "den": [1.0, 2.8, 4.0],
+                  "delay_s": 0.19}).simulate(t, u).outputs
+    rec = Record(t, u, y, "zoh")
+    free = time_oe.identify(rec, Settings(tau_max_s=0.3))
+    assert free.params["tau_s"] == pytest.approx(0.19, abs=1e-3)
+    assert judge(free, tau_max_s=0.3, record_s=rec.duration_s).accepted
+    bounded = time_oe.identify(rec, Settings(tau_max_s=0.1))
+    assert bounded.params["tau_s"] <= 0.1
+    assert judge(bounded, tau_max_s=0.1, record_s=rec.duration_s).refusal == "on_bound"
