@@ -412,7 +412,8 @@ def test_cifer_mil_run_away_fit_is_refused_by_the_bench(tmp_path):
     # F-14 3-2-1-1 at 30 % white noise, run 119 of the error-bar scenario (one of 7 in its 200
     # runs): the least MIL-STD cost of its noisy response lies at a first-order lag with a long
     # delay (a pole at ~4.6e4 rad/s), below the truth's cost; the optimiser stopped on its
-    # tolerance (cifer-mil reports that), and the bench's band rule refuses the estimate
+    # tolerance (cifer-mil reports that), and the bench refuses the estimate: its delay is
+    # beyond tau_max_s (on_bound, the check before the band's) and its pole outside the band
     from bench.study.harness import run_one
 
     sc = _errorbar_scenario(tmp_path, cifer_mil.NAME, "3211")
@@ -420,6 +421,7 @@ def test_cifer_mil_run_away_fit_is_refused_by_the_bench(tmp_path):
     prep = prepare(case, sc.base_dir)
     row = run_one(prep, sc.seed, 119)
     assert row.identifier_converged and not row.accepted and row.failure is None
-    assert row.refusal == "pole_outside_band" and row.refusal_detail.startswith("poles "), row
+    assert row.refusal == "on_bound" and row.refusal_detail.startswith("tau_s "), row
+    assert "at or beyond tau_max_s 0.3" in row.refusal_detail
     assert row.estimate["omega_rad_s"] > 10.0   # the estimate is kept, refused
     assert run_one(prep, sc.seed, 0).accepted  # a run near the truth still counts

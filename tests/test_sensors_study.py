@@ -157,7 +157,7 @@ def test_output_skew_goes_into_tau():
     rows = []
     for extra in ("", "[noise]\nskew_s = 0.0625\n"):
         sc = _load(BASE + extra)
-        rows.append(harness.run_one(prepare(sc.cases[0], sc.base_dir), sc.seed, 0))
+        rows.append(harness.run_one(prepare(sc.cases[0], sc.base_dir), sc.seed, 0).to_row())
     d_tau = rows[1]["estimate"]["tau_s"] - rows[0]["estimate"]["tau_s"]
     assert rows[0]["estimate"]["tau_s"] == pytest.approx(0.1, abs=0.01)
     assert d_tau == pytest.approx(0.0625, abs=0.005)
@@ -172,8 +172,8 @@ def test_anti_alias_on_both_channels_cancels_in_tau():
                         ("both", "[noise]\nanti_alias_hz = 4.0\n[noise.input]\n"
                                  "anti_alias_hz = 4.0\n")):
         sc = _load(BASE + extra)
-        taus[name] = harness.run_one(prepare(sc.cases[0], sc.base_dir), sc.seed, 0)[
-            "estimate"]["tau_s"]
+        taus[name] = harness.run_one(prepare(sc.cases[0], sc.base_dir), sc.seed, 0).estimate[
+            "tau_s"]
     assert taus["both"] == pytest.approx(taus["none"], abs=0.003)
     assert taus["q"] - taus["none"] == pytest.approx(1 / (2 * np.pi * 4.0 * np.sin(np.pi / 4)),
                                                      abs=0.01)
@@ -193,7 +193,7 @@ def test_pilot_loop_record_and_both_references_recover_the_plant(reference):
     assert set(rec.channels) >= {"excitation", "theta", "pilot_stick"}
     np.testing.assert_array_equal(rec.channels["excitation"], prep.clean.inputs)
     assert np.max(np.abs(rec.inputs - prep.clean.inputs)) > 0.1 * np.max(np.abs(prep.clean.inputs))
-    row = harness.run_one(prep, 7, 0)
+    row = harness.run_one(prep, 7, 0).to_row()
     assert row["converged"], row["reason"]
     # the plant is a LOES: b1 = 2, b0 = 1.2, a1 = 2.1, a0 = 4.0, tau 0.1 s; tolerances allow the
     # two-stage model's approximation of the sensitivity (a few per cent)
