@@ -4,6 +4,8 @@ A run is a pure function of ``(scenario, case, run_index)``: its noise comes fro
 ``bench.noise.run_rng(seed, case.record_key, run_index)``, never from worker order, so a serial
 and a parallel study give identical numbers bit for bit. Finished runs go to the study's
 :class:`~bench.study.store.Store` as they arrive; ``resume`` skips the runs already stored.
+Each run's estimate is judged by the bench's acceptance rule (:mod:`bench.score.acceptance`)
+and stored as a :class:`~bench.study.store.RunResult`, refused or not, with its reason.
 What the runs of a case share comes from :mod:`bench.study.prepare`; the statistics from
 :mod:`bench.score.stats`; the result document from :mod:`bench.study.results`.
 
