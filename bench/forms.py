@@ -126,6 +126,10 @@ class Form:
     _residuals: Callable | None = None    # the single-output J residuals where a module owns them
     parts: tuple[str, ...] = ()           # one single-output form per output, where composable
     _compose: Callable | None = None      # theta of the parts' thetas -> this form's theta
+    minimum_phase: tuple[int, ...] = ()
+    """Outputs whose numerator has no zero in the right half plane (a sign condition the
+    bench's acceptance checks, ``bench.score.acceptance``): the q numerator's ``1/T_theta2 =
+    b0 / b1 > 0`` (MIL-STD-1797A 4.2.1.2)."""
 
     def compose(self, part_thetas) -> np.ndarray | None:
         """This form's ``theta`` from fits of its :attr:`parts` (one per output), a start for
@@ -506,7 +510,8 @@ FORMS: dict[str, Form] = {f.name: f for f in (
           ("tau_s",), loes.DERIVED,
           lambda t: ([np.array([t[0], t[1]])], np.array([1.0, t[2], t[3]])),
           _from_pitch, _pitch_derived, bounded=True, _derived_std=loes.derived_std,
-          _residuals=lambda t, w, h: loes.mil_std_residuals(t, w, np.ravel(h))),
+          _residuals=lambda t, w, h: loes.mil_std_residuals(t, w, np.ravel(h)),
+          minimum_phase=(0,)),
     _form("nz", "normal acceleration: k_n / (s^2 + a1 s + a0) e^(-tau_n_s s)",
           f"{_APP_A}, 4.2.1.2 (nz/Fes)", ("nz",), ("k_n", "a1", "a0", "tau_n_s"), (0,), 2,
           ("tau_n_s",), ("zeta", "omega_rad_s"),
@@ -518,7 +523,7 @@ FORMS: dict[str, Form] = {f.name: f for f in (
           (*loes.DERIVED, "n_alpha_per_rad"),
           lambda t: ([np.array([t[0], t[1]]), np.array([t[5]])],
                      np.array([1.0, t[2], t[3]])),
-          _from_q_nz, _q_nz_derived),
+          _from_q_nz, _q_nz_derived, minimum_phase=(0,)),
     _form("p", "roll rate, first order: l_p / (s + 1/t_r_s) e^(-tau_p_s s)",
           "MIL-STD-1797A 4.5.1.1 (roll mode), 4.5.1.5 (roll time delay)", ("p",),
           ("l_p", "t_r_s", "tau_p_s"), (0,), 1, ("tau_p_s",), (),

@@ -109,7 +109,7 @@ def test_default_sensors_draw_exactly_add_noise():
     estimate is the estimate of add_noise's record (committed baselines rest on this)."""
     sc = _load(BASE + "[noise]\nlevel = 0.2\ninput_level = 0.05\n")
     prep = prepare(sc.cases[0], sc.base_dir)
-    row = harness.run_one(prep, sc.seed, 2)
+    row = harness.run_one(prep, sc.seed, 2).to_row()
     u, y = add_noise(run_rng(sc.seed, prep.case.record_key, 2), prep.clean.inputs,
                      prep.clean.outputs, 0.2, 0.05)
     est = czt_eem_oem.identify(Record(prep.time_s, u, y, prep.clean.hold), prep.case.settings)
@@ -117,7 +117,7 @@ def test_default_sensors_draw_exactly_add_noise():
     # [noise.input] level is the same sensor as v1's input_level
     same = _load(BASE + "[noise]\nlevel = 0.2\n[noise.input]\nlevel = 0.05\n")
     prep2 = prepare(same.cases[0], same.base_dir)
-    assert harness.run_one(prep2, sc.seed, 2)["estimate"] == row["estimate"]
+    assert harness.run_one(prep2, sc.seed, 2).estimate == row["estimate"]
 
 
 def test_sensor_keys_leave_v1_digests_and_record_keys():
@@ -157,7 +157,7 @@ def test_output_skew_goes_into_tau():
     rows = []
     for extra in ("", "[noise]\nskew_s = 0.0625\n"):
         sc = _load(BASE + extra)
-        rows.append(harness.run_one(prepare(sc.cases[0], sc.base_dir), sc.seed, 0))
+        rows.append(harness.run_one(prepare(sc.cases[0], sc.base_dir), sc.seed, 0).to_row())
     d_tau = rows[1]["estimate"]["tau_s"] - rows[0]["estimate"]["tau_s"]
     assert rows[0]["estimate"]["tau_s"] == pytest.approx(0.1, abs=0.01)
     assert d_tau == pytest.approx(0.0625, abs=0.005)
@@ -172,8 +172,8 @@ def test_anti_alias_on_both_channels_cancels_in_tau():
                         ("both", "[noise]\nanti_alias_hz = 4.0\n[noise.input]\n"
                                  "anti_alias_hz = 4.0\n")):
         sc = _load(BASE + extra)
-        taus[name] = harness.run_one(prepare(sc.cases[0], sc.base_dir), sc.seed, 0)[
-            "estimate"]["tau_s"]
+        taus[name] = harness.run_one(prepare(sc.cases[0], sc.base_dir), sc.seed, 0).estimate[
+            "tau_s"]
     assert taus["both"] == pytest.approx(taus["none"], abs=0.003)
     assert taus["q"] - taus["none"] == pytest.approx(1 / (2 * np.pi * 4.0 * np.sin(np.pi / 4)),
                                                      abs=0.01)
@@ -193,7 +193,7 @@ def test_pilot_loop_record_and_both_references_recover_the_plant(reference):
     assert set(rec.channels) >= {"excitation", "theta", "pilot_stick"}
     np.testing.assert_array_equal(rec.channels["excitation"], prep.clean.inputs)
     assert np.max(np.abs(rec.inputs - prep.clean.inputs)) > 0.1 * np.max(np.abs(prep.clean.inputs))
-    row = harness.run_one(prep, 7, 0)
+    row = harness.run_one(prep, 7, 0).to_row()
     assert row["converged"], row["reason"]
     # the plant is a LOES: b1 = 2, b0 = 1.2, a1 = 2.1, a0 = 4.0, tau 0.1 s; tolerances allow the
     # two-stage model's approximation of the sensitivity (a few per cent)
