@@ -20,9 +20,31 @@ directions the residual is cleared of (a smooth plant-LOES mismatch). ``H`` is t
   ``s(w)^2 = sum_win |e_i|^2 / sum_win [(I - H) K (I - H)]_ii``. Summed over the whole band that
   ratio is the white estimate, so on white noise both agree up to the window's scatter. Then
   ``cov = A^-1 J^T D K D J A^-1``.
+- **noise spectrum of the record** (:func:`noise_spectrum`, what ``czt-eem-oem``, ``time-oe``
+  and ``fft-ls`` put in ``D``): the residual of a LOES fit holds, besides the noise, the
+  deterministic difference between the plant and its LOES (``Delta G U``) and, on a record not
+  at rest, the leakage of its end transients; neither scatters from run to run, so neither is
+  noise. Both are removed before the spectrum is estimated by the local polynomial method
+  (Pintelon, Schoukens, Vandersteen & Barbe, *Estimation of nonparametric noise and FRF models
+  for multivariable systems, part I*, Mech. Syst. Signal Process. 24, 2010; Pintelon &
+  Schoukens 2nd ed. ch. 7, nonparametric noise models): on the record's own DFT bins
+  ``Y_k = G(w_k) U_k + T(w_k) + V_k`` exactly for a linear plant, ``T`` the transient (the
+  record's end values: smooth in ``w_k`` on the DFT bins, where ``exp(-j w_k T) = 1``); over
+  ``2 n + 1`` neighbouring bins ``G`` and ``T`` are fitted as polynomials of degree 2 in the bin
+  offset (whatever the plant and whatever its LOES, so the mismatch and the leakage go with
+  them), and the centre bin's residual over ``1 - h_kk`` (its hat-matrix diagonal) is an
+  unbiased estimate of ``E |V_k|^2``; these are averaged over the same ``+- half_width_bins``
+  Daniell window as the residual estimate above. The spectrum is the record's, independent of
+  the LOES fitted, and is what the sandwich needs: the output error's scatter is
+  ``A^-1 S^T Sigma_v S A^-1`` for the noise ``v`` alone (Ljung, *System Identification*, 2nd
+  ed., sec. 9.4, the asymptotic covariance of an output-error fit under coloured noise; Morelli
+  & Klein, *Aircraft System Identification*, 2nd ed., 5.5, colored residuals, whose SIDPAC
+  ``colores`` takes the residual itself for the noise).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -30,8 +52,9 @@ import scipy.linalg
 from bench import loes
 from bench.checks import Param
 
-__all__ = ["COVARIANCE", "CHOICES", "HALF_WIDTH_BINS", "PARAM", "choice", "label", "covariances",
-           "local_variance", "named_std"]
+__all__ = ["COVARIANCE", "CHOICES", "HALF_WIDTH_BINS", "LPM_HALF_WIDTH", "LPM_DEGREE", "PARAM",
+           "NoiseSpectrum", "choice", "label", "covariances", "local_variance", "named_std",
+           "noise_spectrum"]
 
 CHOICES = ("coloured", "white")
 COVARIANCE = "coloured"
@@ -40,6 +63,12 @@ HALF_WIDTH_BINS = 2.0
 """Daniell window half width in DFT bins ``2 pi / T``: about 10 real degrees of freedom per local
 estimate, a spectrum taken as constant over 4 bins (a first-order Gauss-Markov spectrum of
 correlation time ``T_c`` changes by ``~ 4 pi T_c / T`` in log over it at its corner)."""
+
+LPM_DEGREE = 2
+"""Degree of the local polynomials of ``G`` and ``T`` (Pintelon et al. 2010 take 2)."""
+LPM_HALF_WIDTH = 4
+"""``n``: each local fit spans ``2 n + 1 = 9`` bins, 6 complex parameters, 3 complex degrees of
+freedom left; the noise itself is then averaged over :data:`HALF_WIDTH_BINS` as before."""
 
 PARAM = Param("covariance", str, COVARIANCE, "standard errors from the residual's spectrum "
               "(coloured) or for white output noise (white); both are reported",
@@ -95,7 +124,7 @@ def local_variance(e, w_perp, omega_rad_s, record_s, half_width_bins=HALF_WIDTH_
 
 
 def covariances(jac, resid, factor, omega_rad_s, record_s, nuisance=None,
-                half_width_bins=HALF_WIDTH_BINS):
+                half_width_bins=HALF_WIDTH_BINS, spectrum=None):
     """White and coloured covariances of a grid fit (module docstring).
 
     Parameters
@@ -110,6 +139,10 @@ def covariances(jac, resid, factor, omega_rad_s, record_s, nuisance=None,
         Record length ``T`` (the DFT bin is ``2 pi / T``).
     nuisance : ndarray, optional
         Further directions (``2m x q``) the residual is cleared of.
+    spectrum : ndarray, optional
+        ``s(w)^2 dt^2`` at the grid points from the record's noise spectrum
+        (:func:`noise_spectrum`: ``phi dt^2``); without it the coloured bound takes the
+        residual's local estimate.
 
     Returns
     -------
@@ -128,7 +161,8 @@ def covariances(jac, resid, factor, omega_rad_s, record_s, nuisance=None,
     w_perp = factor - q @ (q.T @ factor)
     dof = float(np.vdot(w_perp, w_perp))               # tr((I-H) K (I-H)) = tr K - tr(H K)
     var_white = float(e @ e) / dof if dof > 0 else float("nan")
-    var_local = local_variance(e, w_perp, omega_rad_s, record_s, half_width_bins)
+    var_local = (local_variance(e, w_perp, omega_rad_s, record_s, half_width_bins)
+                 if spectrum is None else np.asarray(spectrum, dtype=float))
     wj = factor.T @ jac
     cov_white = var_white * (a_inv @ (wj.T @ wj) @ a_inv)
     d = np.sqrt(np.concatenate([var_local, var_local]))
@@ -136,3 +170,71 @@ def covariances(jac, resid, factor, omega_rad_s, record_s, nuisance=None,
     cov_coloured = a_inv @ (wdj.T @ wdj) @ a_inv
     return {"cov_white": cov_white, "cov_coloured": cov_coloured, "var_white": var_white,
             "var_local": var_local, "dof": dof}
+
+
+class NoiseSpectrum(NamedTuple):
+    """Output-noise spectrum of a record on its DFT bins (:func:`noise_spectrum`)."""
+
+    omega_rad_s: np.ndarray
+    """The DFT bins ``2 pi k / (N dt)``, ``k = 1 .. N/2 - 1``."""
+    phi: np.ndarray
+    """Noise variance per sample at each bin: ``E |V_k|^2 / N`` (``sigma^2`` for white noise of
+    std ``sigma``)."""
+
+    def at(self, omega_rad_s) -> np.ndarray:
+        """The spectrum interpolated linearly to ``omega_rad_s`` (held beyond the bins)."""
+        return np.interp(omega_rad_s, self.omega_rad_s, self.phi)
+
+
+def noise_spectrum(inputs, outputs, dt, response=None, half_width=LPM_HALF_WIDTH,
+                   degree=LPM_DEGREE, smooth_bins=HALF_WIDTH_BINS) -> NoiseSpectrum | None:
+    """The output noise's spectrum of a record, its response to the input and its transients
+    removed by the local polynomial method (module docstring); None where the record holds
+    fewer DFT bins than one local fit.
+
+    Parameters
+    ----------
+    inputs, outputs : ndarray
+        The record's input and output samples (uniform, ``N`` each).
+    dt : float
+        Sample interval (s).
+    response : callable, optional
+        ``response(omega_rad_s)``: the fitted model's response from the input's samples to the
+        output (a LOES with the input's hold), subtracted before the local fits so that these
+        carry only the model's mismatch, not the whole response (module docstring).
+    half_width, degree : int
+        ``n`` and the polynomials' degree of the local fits.
+    smooth_bins : float
+        Half width (bins) of the Daniell window over the local estimates.
+    """
+    u = np.fft.rfft(np.asarray(inputs, dtype=float))
+    y = np.fft.rfft(np.asarray(outputs, dtype=float))
+    n_samples = len(outputs)
+    bins = np.arange(1, (n_samples - 1) // 2 + 1)       # neither DC nor Nyquist
+    omega = 2.0 * np.pi * np.arange(len(y)) / (n_samples * dt)
+    if response is not None:
+        y = y.copy()
+        y[bins] -= response(omega[bins]) * u[bins]
+    width = 2 * half_width + 1
+    if len(bins) < width:
+        return None
+    # window of every bin: centred, shifted inward at the ends of the bins
+    first = np.clip(bins - half_width, bins[0], bins[-1] - width + 1)
+    idx = first[:, None] + np.arange(width)[None, :]
+    offset = (idx - bins[:, None]).astype(float)
+    powers = offset[..., None] ** np.arange(degree + 1)          # (bins, width, R + 1)
+    x = np.concatenate([u[idx][..., None] * powers, powers.astype(complex)], axis=2)
+    q, _ = np.linalg.qr(x)                                       # orthonormal local columns
+    y_win = y[idx]
+    resid = y_win - np.einsum("bwi,bi->bw", q, np.einsum("bwi,bw->bi", q.conj(), y_win))
+    centre = bins - first
+    rows = np.arange(len(bins))
+    num = np.abs(resid[rows, centre]) ** 2
+    den = 1.0 - np.sum(np.abs(q[rows, centre]) ** 2, axis=1)     # 1 - h_kk
+    # Daniell window over +- smooth_bins bins: sum of |e|^2 over sum of their expectations
+    k = int(np.floor(smooth_bins + 1e-9))
+    kernel = np.ones(2 * k + 1)
+    num_s = np.convolve(num, kernel, mode="same")
+    den_s = np.convolve(den, kernel, mode="same")
+    phi = num_s / np.maximum(den_s, 1e-300) / n_samples
+    return NoiseSpectrum(omega[bins], phi)

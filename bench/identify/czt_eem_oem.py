@@ -51,7 +51,14 @@ from bench import forms, loes
 from bench.checks import Param
 from bench.errors import IdentificationError
 from bench.identify import covariance as colcov
-from bench.identify.base import END_TERMS, Estimate, Settings, record_transforms, uniform_grid
+from bench.identify.base import (
+    END_TERMS,
+    Estimate,
+    Settings,
+    hold_factor,
+    record_transforms,
+    uniform_grid,
+)
 from bench.record import Record
 
 __all__ = ["identify", "eem", "initial_values", "oem", "covariance", "noise_kernel",
@@ -452,8 +459,11 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
         reason = f"{reason}; the equation-error step found no stable LOES at any delay"
     n = len(record.outputs)
     kind = colcov.choice(settings)   # bench.identify.covariance: white and coloured bounds
+    spec = colcov.noise_spectrum(record.inputs, record.outputs, record.dt,
+                                 _response_of_samples(theta, record))
     cv = colcov.covariances(_stack(jac), _stack(resid), noise_kernel_factor(n, record.dt, omega),
-                            omega, n * record.dt, _mismatch_directions(omega, u, jac.shape[1]))
+                            omega, n * record.dt, _mismatch_directions(omega, u, jac.shape[1]),
+                            spectrum=None if spec is None else spec.at(omega) * record.dt**2)
     cov, sigma = cv[f"cov_{kind}"], float(np.sqrt(cv["var_white"]) / record.dt)
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     cost = 0.5 * float(np.vdot(resid, resid).real)
@@ -469,6 +479,15 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
     return Estimate(method=NAME, theta=theta[:5], std_theta=std[:5], cov=cov[:5, :5], cost=cost,
                     iterations=iters, converged=converged, reason=reason,
                     band_rad_s=tuple(settings.band_rad_s), extra=extra)
+
+
+def _response_of_samples(theta, record):
+    """The fitted LOES from the record's input samples to its output (the input's hold
+    included), for :func:`bench.identify.covariance.noise_spectrum`."""
+    def response(omega_rad_s):
+        return loes.response(theta[:5], omega_rad_s) * hold_factor(omega_rad_s, record.dt,
+                                                                  record.hold)
+    return response
 
 
 def _stacked_kernel_factor(w, outputs):

@@ -203,10 +203,13 @@ def _free(phi, n):
     return x[1:]
 
 
-def covariances(sens, resid):
+def covariances(sens, resid, inputs=None, dt=None):
     """White and coloured-residual covariances of an output-error fit (module docstring).
 
-    Returns ``(cov_white, cov_coloured)``.
+    With ``inputs`` and ``dt`` the noise spectrum is the record's
+    (:func:`bench.identify.covariance.noise_spectrum` of the residual: the LOES mismatch and
+    the transients removed); without them, or where the record is too short for it, the
+    residual's own spectrum (``colores``). Returns ``(cov_white, cov_coloured)``.
     """
     n, p = sens.shape
     info_inv = np.linalg.pinv(sens.T @ sens)
@@ -215,11 +218,15 @@ def covariances(sens, resid):
     # sum_i sum_j S_i R(i - j) S_j^T = sum_k R(k) sum_j S_{j+k} S_j^T, evaluated by FFT with
     # enough zero padding that no lag wraps
     size = 1 << int(np.ceil(np.log2(2 * n - 1)))
-    lag_sums = np.fft.irfft(np.abs(np.fft.rfft(resid, size)) ** 2, size)
-    lags = np.arange(size)
-    counts = n - np.minimum(lags, size - lags)   # N - |k| of the two-sided lags
-    r_unbiased = np.where(counts > 0, lag_sums / np.maximum(counts, 1), 0.0)
-    spec_r = np.fft.rfft(r_unbiased).real      # an even sequence: real spectrum
+    spec = None if inputs is None else colcov.noise_spectrum(inputs, resid, dt)
+    if spec is not None:
+        spec_r = spec.at(2.0 * np.pi * np.fft.rfftfreq(size, dt))
+    else:
+        lag_sums = np.fft.irfft(np.abs(np.fft.rfft(resid, size)) ** 2, size)
+        lags = np.arange(size)
+        counts = n - np.minimum(lags, size - lags)   # N - |k| of the two-sided lags
+        r_unbiased = np.where(counts > 0, lag_sums / np.maximum(counts, 1), 0.0)
+        spec_r = np.fft.rfft(r_unbiased).real      # an even sequence: real spectrum
     spec_s = np.fft.rfft(sens, size, axis=0)
     weight = np.full(size // 2 + 1, 2.0)
     weight[0] = weight[-1] = 1.0
@@ -267,7 +274,7 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
     theta0 = np.concatenate([eem[:5], [0.0, 0.0, bias0]]) if use_ends else eem[:5]
     sol = _fit(record, theta0, use_ends, int(_setting(settings, "max_iter")))
     theta, resid, sens = sol.x, sol.fun, -sol.jac
-    white, coloured = covariances(sens, resid)
+    white, coloured = covariances(sens, resid, record.inputs, record.dt)
     converged = bool(sol.success) and loes.is_stable(theta[:5])
     reason = str(sol.message) if sol.success else f"not converged: {sol.message}"
     if sol.success and not converged:
