@@ -111,8 +111,9 @@ def test_czt_white_figure_is_the_white_sandwich():
     u, y = record_transforms(rec, omega)
     _, jac, resid, *_ = czt_eem_oem.oem(u, y, omega, czt_eem_oem.initial_values(
         u, y, omega, np.arange(0, 0.3001, 0.0025), None, (0.1, 10.0)), tau_max_s=0.3)
+    # record_s: the white figure clears the end transients' leakage too (issue 22)
     cov, _ = czt_eem_oem.covariance(jac, resid, czt_eem_oem.noise_kernel(N, DT, omega), DT,
-                                    omega, u)
+                                    omega, u, record_s=N * DT)
     white = est.extra["std_error_white"]
     assert white["tau_s"] == pytest.approx(np.sqrt(cov[4, 4]), rel=1e-8)
     assert set(white) == set(est.std_error) == set(est.extra["std_error_coloured"])

@@ -20,11 +20,14 @@ directions the residual is cleared of (a smooth plant-LOES mismatch). ``H`` is t
   ``s(w)^2 = sum_win |e_i|^2 / sum_win [(I - H) K (I - H)]_ii``. Summed over the whole band that
   ratio is the white estimate, so on white noise both agree up to the window's scatter. Then
   ``cov = A^-1 J^T D K D J A^-1``.
-- **noise spectrum of the record** (:func:`noise_spectrum`, what ``czt-eem-oem``, ``time-oe``
-  and ``fft-ls`` put in ``D``): the residual of a LOES fit holds, besides the noise, the
-  deterministic difference between the plant and its LOES (``Delta G U``) and, on a record not
-  at rest, the leakage of its end transients; neither scatters from run to run, so neither is
-  noise. Both are removed before the spectrum is estimated by the local polynomial method
+- The residual of a LOES fit holds, besides the noise, the deterministic difference between
+  the plant and its LOES (``Delta G U``) and, on a record not at rest, the leakage of its end
+  transients; neither scatters from run to run, so neither is noise. ``czt-eem-oem`` passes
+  both as ``nuisance`` directions (global Chebyshev series in log w:
+  ``czt_eem_oem._nuisance``).
+- **noise spectrum of a record** (:func:`noise_spectrum`, for a fit on the record's samples,
+  ``time-oe``, and on its DFT bins, ``fft-ls``): the mismatch and the transients are removed
+  before the spectrum is estimated by the local polynomial method
   (Pintelon, Schoukens, Vandersteen & Barbe, *Estimation of nonparametric noise and FRF models
   for multivariable systems, part I*, Mech. Syst. Signal Process. 24, 2010; Pintelon &
   Schoukens 2nd ed. ch. 7, nonparametric noise models): on the record's own DFT bins
@@ -124,7 +127,7 @@ def local_variance(e, w_perp, omega_rad_s, record_s, half_width_bins=HALF_WIDTH_
 
 
 def covariances(jac, resid, factor, omega_rad_s, record_s, nuisance=None,
-                half_width_bins=HALF_WIDTH_BINS, spectrum=None):
+                half_width_bins=HALF_WIDTH_BINS):
     """White and coloured covariances of a grid fit (module docstring).
 
     Parameters
@@ -139,10 +142,6 @@ def covariances(jac, resid, factor, omega_rad_s, record_s, nuisance=None,
         Record length ``T`` (the DFT bin is ``2 pi / T``).
     nuisance : ndarray, optional
         Further directions (``2m x q``) the residual is cleared of.
-    spectrum : ndarray, optional
-        ``s(w)^2 dt^2`` at the grid points from the record's noise spectrum
-        (:func:`noise_spectrum`: ``phi dt^2``); without it the coloured bound takes the
-        residual's local estimate.
 
     Returns
     -------
@@ -161,8 +160,7 @@ def covariances(jac, resid, factor, omega_rad_s, record_s, nuisance=None,
     w_perp = factor - q @ (q.T @ factor)
     dof = float(np.vdot(w_perp, w_perp))               # tr((I-H) K (I-H)) = tr K - tr(H K)
     var_white = float(e @ e) / dof if dof > 0 else float("nan")
-    var_local = (local_variance(e, w_perp, omega_rad_s, record_s, half_width_bins)
-                 if spectrum is None else np.asarray(spectrum, dtype=float))
+    var_local = local_variance(e, w_perp, omega_rad_s, record_s, half_width_bins)
     wj = factor.T @ jac
     cov_white = var_white * (a_inv @ (wj.T @ wj) @ a_inv)
     d = np.sqrt(np.concatenate([var_local, var_local]))
@@ -186,8 +184,9 @@ class NoiseSpectrum(NamedTuple):
         return np.interp(omega_rad_s, self.omega_rad_s, self.phi)
 
 
-def noise_spectrum(inputs, outputs, dt, response=None, half_width=LPM_HALF_WIDTH,
-                   degree=LPM_DEGREE, smooth_bins=HALF_WIDTH_BINS) -> NoiseSpectrum | None:
+def noise_spectrum(inputs, outputs, dt, response=None, max_omega_rad_s=None,
+                   half_width=LPM_HALF_WIDTH, degree=LPM_DEGREE,
+                   smooth_bins=HALF_WIDTH_BINS) -> NoiseSpectrum | None:
     """The output noise's spectrum of a record, its response to the input and its transients
     removed by the local polynomial method (module docstring); None where the record holds
     fewer DFT bins than one local fit.
@@ -202,6 +201,9 @@ def noise_spectrum(inputs, outputs, dt, response=None, half_width=LPM_HALF_WIDTH
         ``response(omega_rad_s)``: the fitted model's response from the input's samples to the
         output (a LOES with the input's hold), subtracted before the local fits so that these
         carry only the model's mismatch, not the whole response (module docstring).
+    max_omega_rad_s : float, optional
+        The highest frequency needed: bins beyond it (and beyond the windows reaching it) are
+        left out.
     half_width, degree : int
         ``n`` and the polynomials' degree of the local fits.
     smooth_bins : float
@@ -212,6 +214,9 @@ def noise_spectrum(inputs, outputs, dt, response=None, half_width=LPM_HALF_WIDTH
     n_samples = len(outputs)
     bins = np.arange(1, (n_samples - 1) // 2 + 1)       # neither DC nor Nyquist
     omega = 2.0 * np.pi * np.arange(len(y)) / (n_samples * dt)
+    if max_omega_rad_s is not None:
+        reach = int(np.ceil(max_omega_rad_s / omega[1])) + 2 * half_width + int(smooth_bins) + 1
+        bins = bins[:reach]
     if response is not None:
         y = y.copy()
         y[bins] -= response(omega[bins]) * u[bins]

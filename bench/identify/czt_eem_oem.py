@@ -34,7 +34,10 @@ transforms at the grid points are correlated (``K``, Dirichlet kernels), the cov
 sandwich ``A^-1 S^T K S A^-1 sigma^2`` with ``A = S^T S`` and ``sigma^2`` estimated from the
 residuals with the exact degrees of freedom ``tr K - tr(A^-1 S^T K S)``. ``std_theta`` is by
 default the coloured-noise form ``A^-1 S^T D K D S A^-1`` with ``D`` the residual's smoothed
-spectrum (:mod:`bench.identify.covariance`, setting ``covariance``); both are in ``extra``.
+spectrum (:mod:`bench.identify.covariance`, setting ``covariance``); both are in ``extra``. Both
+estimate the noise from the residual cleared of the LOES's directions, of a smooth mismatch
+``U(w) Delta(w)`` and of the leakage of the record's end transients (:func:`_nuisance`): the two
+deterministic parts of a residual, which do not scatter from run to run.
 Other forms than ``q`` report the white-noise figure only (``extra["covariance"]`` says so).
 """
 
@@ -51,14 +54,7 @@ from bench import forms, loes
 from bench.checks import Param
 from bench.errors import IdentificationError
 from bench.identify import covariance as colcov
-from bench.identify.base import (
-    END_TERMS,
-    Estimate,
-    Settings,
-    hold_factor,
-    record_transforms,
-    uniform_grid,
-)
+from bench.identify.base import END_TERMS, Estimate, Settings, record_transforms, uniform_grid
 from bench.record import Record
 
 __all__ = ["identify", "eem", "initial_values", "oem", "covariance", "noise_kernel",
@@ -404,7 +400,7 @@ def _mismatch_directions(omega_rad_s, u, p, degree=MISMATCH_DEGREE):
 
 
 def covariance(jac, resid, kernel, dt, omega_rad_s=None, u=None, degree=MISMATCH_DEGREE,
-               kernel_factor=None):
+               kernel_factor=None, record_s=None):
     """Sandwich covariance of the OEM parameters under white output noise (module docstring).
 
     The noise variance is estimated from the residual after removing, besides the LOES
@@ -413,13 +409,15 @@ def covariance(jac, resid, kernel, dt, omega_rad_s=None, u=None, degree=MISMATCH
     deterministic, and counting it as noise would inflate the error bars at low noise. Degrees of
     freedom are exact for white noise: ``tr K - tr(H K)`` with ``H`` the hat matrix of both.
     ``kernel_factor`` is :func:`noise_kernel_factor` of the same kernel if at hand (every product
-    with ``K`` is taken through it). Returns ``(cov, sigma_time)``: the covariance and the
-    estimated time-domain noise std.
+    with ``K`` is taken through it). With ``record_s`` (the record's length ``T``, one output)
+    the leakage of the end transients is cleared as well (:func:`_nuisance`). Returns
+    ``(cov, sigma_time)``: the covariance and the estimated time-domain noise std.
     """
     jr, rr = _stack(jac), _stack(resid)
     p = jr.shape[1]
     cols = [jr]
-    mismatch = _mismatch_directions(omega_rad_s, u, p, degree)
+    mismatch = (_mismatch_directions(omega_rad_s, u, p, degree) if record_s is None
+                else _nuisance(omega_rad_s, u, p, record_s))
     if mismatch is not None:
         cols.append(mismatch)
     cols.append(rr[:, None])
@@ -459,11 +457,8 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
         reason = f"{reason}; the equation-error step found no stable LOES at any delay"
     n = len(record.outputs)
     kind = colcov.choice(settings)   # bench.identify.covariance: white and coloured bounds
-    spec = colcov.noise_spectrum(record.inputs, record.outputs, record.dt,
-                                 _response_of_samples(theta, record))
     cv = colcov.covariances(_stack(jac), _stack(resid), noise_kernel_factor(n, record.dt, omega),
-                            omega, n * record.dt, _mismatch_directions(omega, u, jac.shape[1]),
-                            spectrum=None if spec is None else spec.at(omega) * record.dt**2)
+                            omega, n * record.dt, _nuisance(omega, u, jac.shape[1], n * record.dt))
     cov, sigma = cv[f"cov_{kind}"], float(np.sqrt(cv["var_white"]) / record.dt)
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     cost = 0.5 * float(np.vdot(resid, resid).real)
@@ -481,13 +476,20 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
                     band_rad_s=tuple(settings.band_rad_s), extra=extra)
 
 
-def _response_of_samples(theta, record):
-    """The fitted LOES from the record's input samples to its output (the input's hold
-    included), for :func:`bench.identify.covariance.noise_spectrum`."""
-    def response(omega_rad_s):
-        return loes.response(theta[:5], omega_rad_s) * hold_factor(omega_rad_s, record.dt,
-                                                                  record.hold)
-    return response
+def _nuisance(omega_rad_s, u, p, record_s):
+    """Directions the residual is cleared of before its spectrum is estimated (module
+    docstring): the smooth mismatch ``U(w) Delta(w)`` and the leakage of the record's end
+    transients, ``I(w) - exp(-j w T) E(w)`` with ``I``, ``E`` smooth (the response to the
+    states at the record's start and end, Pintelon & Schoukens ch. 6), each a Chebyshev series
+    of :data:`MISMATCH_DEGREE` in log w with complex coefficients; None where the grid is too
+    small for them."""
+    mismatch = _mismatch_directions(omega_rad_s, u, p)
+    if mismatch is None or np.size(u) <= 2 * 3 * (MISMATCH_DEGREE + 1) + p:
+        return mismatch
+    cheb = _chebyshev(np.asarray(omega_rad_s, dtype=float).tobytes(), MISMATCH_DEGREE)
+    late = np.exp(-1j * np.asarray(omega_rad_s) * record_s)[:, None]
+    leak = np.concatenate([cheb, 1j * cheb, late * cheb, 1j * late * cheb], axis=1)
+    return np.concatenate([mismatch, _stack(leak)], axis=1)
 
 
 def _stacked_kernel_factor(w, outputs):
