@@ -19,9 +19,17 @@
 
 Standard errors: the gain and phase errors of a spectral ratio grow where the input has little
 energy, so a single residual variance ``s^2 (S^T S)^-1`` misstates them. The bench reports the
-sandwich ``A^-1 (sum_k S_k^T r_k r_k^T S_k) A^-1 n/(n-p)``, ``A = S^T S``, with each FFT
-frequency's dB and phase residuals as one cluster (white noise makes FFT-grid frequencies close
-to independent, the two residuals of one frequency are not).
+first-order sandwich ``A^-1 J^T C J A^-1``, ``A = J^T J``, ``J`` the Jacobian of the weighted
+dB and degree residuals and ``C`` their covariance from the record's output-noise spectrum
+(:func:`bench.identify.covariance.noise_spectrum`, the local polynomial method on the same DFT
+bins, the fitted LOES's response and the transients removed): ``H_k = Y_k / U_k`` errs by
+``dH / H = V_k / Y_k``, so the dB and the phase error of bin ``k`` each have the variance
+``E |V_k|^2 / (2 |Y_k|^2)`` times ``(20 / ln 10)^2`` and ``(180 / pi)^2``, independent between
+bins and between the two (Bendat & Piersol, *Random Data*, 4th ed., ch. 9). The residuals
+themselves hold the LOES's mismatch, which does not scatter from run to run, so the sandwich of
+the residuals (each FFT frequency's dB and phase residuals as one cluster,
+``A^-1 (sum_k J_k^T r_k r_k^T J_k) A^-1 n/(n-p)``) is in ``extra["std_error_cluster"]``
+beside, and is the figure where the record holds too few bins for the noise spectrum.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ import numpy as np
 import scipy.optimize
 
 from bench import loes
+from bench.identify import covariance as colcov
 from bench.identify.base import Estimate, Settings, hold_factor, require_form
 from bench.record import Record
 
@@ -76,7 +85,10 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
         return _failed(settings, f"least squares failed: {exc}")
     theta = sol.x
     p = len(theta)
-    cov = _cluster_sandwich(sol.jac, sol.fun, len(omega), p)
+    cluster = _cluster_sandwich(sol.jac, sol.fun, len(omega), p)
+    cov = _noise_sandwich(record, theta, sol.jac, omega, settings.band_rad_s)
+    if cov is None:
+        cov = cluster
     converged = bool(sol.success) and loes.is_stable(theta)
     reason = sol.message if sol.success else f"not converged: {sol.message}"
     if sol.success and not converged:
@@ -91,7 +103,28 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
                     converged=converged, reason=str(reason),
                     band_rad_s=tuple(settings.band_rad_s),
                     extra={"grid": "fft", "grid_points": len(omega), "hold": record.hold,
-                           "cost_definition": "MIL-STD-1797A J"})
+                           "cost_definition": "MIL-STD-1797A J",
+                           "std_error_cluster": colcov.named_std(theta, cluster)})
+
+
+def _noise_sandwich(record, theta, jac, omega, band_rad_s):
+    """First-order covariance from the record's noise spectrum (module docstring), or None
+    where the record holds too few DFT bins for it."""
+    dt = record.dt
+    spec = colcov.noise_spectrum(record.inputs, record.outputs, dt,
+                                 lambda w: loes.response(theta, w) * hold_factor(w, dt,
+                                                                                 record.hold),
+                                 band_rad_s[1])
+    if spec is None:
+        return None
+    n = len(record.outputs)
+    y = np.fft.rfft(record.outputs)[np.rint(omega * n * dt / (2 * np.pi)).astype(int)]
+    rel_var = n * spec.at(omega) / (2.0 * np.abs(y) ** 2)     # of Re and Im of dH / H
+    scale = loes._J_SCALE / len(omega)                        # the weights of the residuals
+    var = scale * np.concatenate([(20.0 / np.log(10.0)) ** 2 * rel_var,
+                                  loes.PHASE_WEIGHT * (180.0 / np.pi) ** 2 * rel_var])
+    a_inv = np.linalg.pinv(jac.T @ jac)
+    return a_inv @ (jac.T @ (var[:, None] * jac)) @ a_inv
 
 
 def _cluster_sandwich(jac, resid, n_freq, p):

@@ -70,17 +70,24 @@ def robust_figures(values, std_errors) -> dict:
             "median": float(np.median(x)), "median_se": med_se}
 
 
-def case_figures(rows, band_rad_s, tau_max_s) -> dict:
-    """Every quantity's figures over the kept runs of one case, with its exclusions."""
+def _std_errors(row, key):
+    return row["std_error"] if key is None else row["extra"].get(key, {})
+
+
+def case_figures(rows, band_rad_s, tau_max_s, std_key=None) -> dict:
+    """Every quantity's figures over the kept runs of one case, with its exclusions; the
+    standard errors are the reported ones, or ``extra[std_key]`` (e.g. ``std_error_white``)."""
     good = [r for r in rows if kept(r, band_rad_s, tau_max_s)]
+    rows_se = [_std_errors(r, std_key) for r in good]
     out = {"runs": len(rows), "kept": len(good)}
     for q in QUANTITIES:
         fig = robust_figures([r["estimate"][q] for r in good],
-                             [r["std_error"].get(q, np.nan) for r in good])
+                             [se.get(q, np.nan) for se in rows_se])
         if q == "tau_s" and "median" in fig and fig["median"] < 2.0 * fig["median_se"]:
             fig["excluded"] = "tau within 2 standard errors of 0"
         if q == "inv_t_theta2_rad_s" and good:
             rel = np.median([abs(r["std_error"]["b1"] / r["estimate"]["b1"]) for r in good])
+            # (b1's own reported standard error decides the exclusion, whatever std_key)
             if rel > 0.15:
                 fig["excluded"] = f"b1's relative standard error {rel:.2f} > 0.15"
         out[q] = fig
@@ -88,7 +95,7 @@ def case_figures(rows, band_rad_s, tau_max_s) -> dict:
 
 
 def _one_case(args):
-    path, index, seeds = args
+    path, index, seeds, std_keys = args
     sc = scenario.load(path)
     case = sc.cases[index]
     prep = prepare(case, sc.base_dir)
@@ -100,6 +107,8 @@ def _one_case(args):
     fig = case_figures(rows, band, tau_max)
     fig.update(params=case.params, identify_ms_median=ident_ms,
                wall_s=time.perf_counter() - t0)
+    for key in std_keys:
+        fig[key] = case_figures(rows, band, tau_max, key)
     return index, fig
 
 
@@ -111,13 +120,16 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--only", action="append", default=[],
                     help="keep the cases whose parameter values contain every TEXT given")
+    ap.add_argument("--std-key", action="append", default=[],
+                    help="also the figures of the standard errors in extra[KEY] "
+                         "(std_error_white, std_error_cluster)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     sc = scenario.load(args.scenario)
     seeds = args.seeds or sc.seeds
     pick = [c.index for c in sc.cases
             if all(any(t in str(v) for v in c.params.values()) for t in args.only)]
-    jobs = [(args.scenario, i, seeds) for i in pick]
+    jobs = [(args.scenario, i, seeds, tuple(args.std_key)) for i in pick]
     results = {}
     if args.workers > 1:
         with ProcessPoolExecutor(args.workers) as pool:
@@ -135,7 +147,7 @@ def main(argv=None) -> int:
     return 0
 
 
-def _print(fig):
+def _print(fig, prefix=""):
     cells = []
     for q in QUANTITIES:
         f = fig.get(q, {})
@@ -143,9 +155,13 @@ def _print(fig):
             flag = "x" if "excluded" in f else ""
             cells.append(f"{q[:5]} {f['ratio_robust']:.2f}/{f['coverage']:.2f}/"
                          f"{f['ratio_mean']:.2f}{flag}")
-    label = " ".join(str(v) for v in fig["params"].values())
+    label = prefix + " ".join(str(v) for v in fig["params"].values())
     print(f"{label}: kept {fig['kept']}/{fig['runs']} {fig['identify_ms_median']:.1f} ms | "
           + " | ".join(cells), flush=True)
+    for key, sub in fig.items():
+        if key.startswith("std_error_"):
+            _print({**sub, "params": fig["params"],
+                    "identify_ms_median": fig["identify_ms_median"]}, f"  [{key}] ")
 
 
 if __name__ == "__main__":
