@@ -416,8 +416,9 @@ def covariance(jac, resid, kernel, dt, omega_rad_s=None, u=None, degree=MISMATCH
     jr, rr = _stack(jac), _stack(resid)
     p = jr.shape[1]
     cols = [jr]
+    w = _factor(kernel) if kernel_factor is None else kernel_factor
     mismatch = (_mismatch_directions(omega_rad_s, u, p, degree) if record_s is None
-                else _nuisance(omega_rad_s, u, p, record_s))
+                else _nuisance(omega_rad_s, u, p, record_s, w.shape[1]))
     if mismatch is not None:
         cols.append(mismatch)
     cols.append(rr[:, None])
@@ -428,7 +429,6 @@ def covariance(jac, resid, kernel, dt, omega_rad_s=None, u=None, degree=MISMATCH
     r_fac = scipy.linalg.lapack.dgeqrf(fitted)[0]
     r_inv = np.triu(scipy.linalg.lapack.dtrtri(r_fac[:k, :k])[0])
     a_inv = r_inv[:p, :p] @ r_inv[:p, :p].T    # (J^T J)^-1 = R11^-1 R11^-T
-    w = _factor(kernel) if kernel_factor is None else kernel_factor
     wf = w.T @ fitted[:, :k]                   # K = W W^T: x^T K x' = (W^T x)^T (W^T x')
     m = wf[:, :p].T @ wf[:, :p]
     wq = wf @ r_inv                            # W^T Q, Q the orthonormal basis
@@ -457,8 +457,9 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
         reason = f"{reason}; the equation-error step found no stable LOES at any delay"
     n = len(record.outputs)
     kind = colcov.choice(settings)   # bench.identify.covariance: white and coloured bounds
-    cv = colcov.covariances(_stack(jac), _stack(resid), noise_kernel_factor(n, record.dt, omega),
-                            omega, n * record.dt, _nuisance(omega, u, jac.shape[1], n * record.dt))
+    w = noise_kernel_factor(n, record.dt, omega)
+    cv = colcov.covariances(_stack(jac), _stack(resid), w, omega, n * record.dt,
+                            _nuisance(omega, u, jac.shape[1], n * record.dt, w.shape[1]))
     cov, sigma = cv[f"cov_{kind}"], float(np.sqrt(cv["var_white"]) / record.dt)
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     cost = 0.5 * float(np.vdot(resid, resid).real)
@@ -476,20 +477,31 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
                     band_rad_s=tuple(settings.band_rad_s), extra=extra)
 
 
-def _nuisance(omega_rad_s, u, p, record_s):
-    """Directions the residual is cleared of before its spectrum is estimated (module
-    docstring): the smooth mismatch ``U(w) Delta(w)`` and the leakage of the record's end
-    transients, ``I(w) - exp(-j w T) E(w)`` with ``I``, ``E`` smooth (the response to the
-    states at the record's start and end, Pintelon & Schoukens ch. 6), each a Chebyshev series
-    of :data:`MISMATCH_DEGREE` in log w with complex coefficients; None where the grid is too
-    small for them."""
+LEAK_DEGREE = 3
+"""Degree (Chebyshev, log w) of the start and end transients' leakage directions: 16 real
+directions, against 36 for degree 8 (first tried, 0.95-1.14 on the F-16 too), so that a 30 s
+record's band keeps most of its noise degrees of freedom."""
+
+
+def _nuisance(omega_rad_s, u, p, record_s, noise_rank):
+    """Directions the residual is cleared of before its noise is estimated (module docstring):
+    the smooth mismatch ``U(w) Delta(w)`` (:func:`_mismatch_directions`) and the leakage of the
+    record's end transients, ``I(w) - exp(-j w T) E(w)`` with ``I``, ``E`` smooth (the response
+    to the states at the record's start and end: Pintelon & Schoukens, 2nd ed., ch. 6, the
+    transient term of a finite record), Chebyshev series of :data:`LEAK_DEGREE` in log w with
+    complex coefficients. A set is used only while the directions with the LOES's ``p`` take at
+    most half of ``noise_rank``, the real degrees of freedom of the band's noise (the kernel's
+    rank): the leakage first dropped, then the mismatch; None where neither fits."""
     mismatch = _mismatch_directions(omega_rad_s, u, p)
-    if mismatch is None or np.size(u) <= 2 * 3 * (MISMATCH_DEGREE + 1) + p:
-        return mismatch
+    if mismatch is None or 2 * (p + mismatch.shape[1]) > noise_rank:
+        return None
     cheb = _chebyshev(np.asarray(omega_rad_s, dtype=float).tobytes(), MISMATCH_DEGREE)
+    cheb = cheb[:, : LEAK_DEGREE + 1]         # T_0 .. T_LEAK_DEGREE of the same variable
     late = np.exp(-1j * np.asarray(omega_rad_s) * record_s)[:, None]
-    leak = np.concatenate([cheb, 1j * cheb, late * cheb, 1j * late * cheb], axis=1)
-    return np.concatenate([mismatch, _stack(leak)], axis=1)
+    leak = _stack(np.concatenate([cheb, 1j * cheb, late * cheb, 1j * late * cheb], axis=1))
+    if 2 * (p + mismatch.shape[1] + leak.shape[1]) > noise_rank:
+        return mismatch
+    return np.concatenate([mismatch, leak], axis=1)
 
 
 def _stacked_kernel_factor(w, outputs):
