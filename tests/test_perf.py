@@ -20,6 +20,9 @@ def test_every_registered_identifier_is_timed():
     assert set(timed) == set(REGISTRY)
     assert set(perf.IDENTIFY_TARGETS_MS) <= set(REGISTRY)
     assert all(d["median_ms"] > 0 and d["runs"] == 2 for d in timed.values())
+    # the shipped methods' covariance is timed within the same runs: a share of their time
+    for name in ("czt-eem-oem", "time-oe", "fft-ls", "cifer-mil"):
+        assert 0.0 < timed[name]["covariance_share"] < 1.0, (name, timed[name])
 
 
 def test_targets_in_the_table():
@@ -32,3 +35,10 @@ def test_targets_in_the_table():
     assert "| cifer-mil | 5.10 | 6.00 | 3 | <= 5 ms median: NOT met |" in md
     assert "| time-oe | 20.00 | 30.00 | 3 | <= 20 ms median: met |" in md  # the limit itself
     assert "| fft-ls | 1.00 | 1.00 | 3 | none |" in md
+
+
+def test_covariance_share_in_the_table():
+    identify = {"czt-eem-oem": {"median_ms": 2.0, "p90_ms": 3.0, "runs": 3,
+                                "covariance_share": 0.25, "covariance_ms_mean": 0.5}}
+    md = perf._markdown(_result(identify))
+    assert "| czt-eem-oem | 0.50 | 25% |" in md

@@ -5,6 +5,8 @@ spread reported."""
 
 from __future__ import annotations
 
+import contextlib
+import importlib
 import shutil
 import statistics
 import tempfile
@@ -30,6 +32,41 @@ ROOT = Path(__file__).resolve().parents[2]
 IDENTIFY_TARGETS_MS = {"czt-eem-oem": 1.5, "cifer-mil": 5.0, "time-oe": 20.0}
 
 
+# where each shipped method computes its standard errors (module, function looked up at call
+# time): the time spent there is the covariance's share of the method's time
+_COVARIANCE_FUNCTIONS = {
+    "czt-eem-oem": (("bench.identify.covariance", "covariances"),),
+    "time-oe": (("bench.identify.time_oe", "covariances"),),
+    "fft-ls": (("bench.identify.fft_ls", "_noise_sandwich"),
+               ("bench.identify.fft_ls", "_cluster_sandwich")),
+    "cifer-mil": (("bench.identify.cifer_mil", "_covariance"),),
+}
+
+
+@contextlib.contextmanager
+def _timed_covariance(method: str, spent: list):
+    """Accumulate in ``spent[0]`` the seconds spent in ``method``'s covariance functions."""
+    saved = []
+    for module_name, name in _COVARIANCE_FUNCTIONS.get(method, ()):
+        module = importlib.import_module(module_name)
+        inner = getattr(module, name)
+
+        def timed(*args, _inner=inner, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return _inner(*args, **kwargs)
+            finally:
+                spent[0] += time.perf_counter() - t0
+
+        saved.append((module, name, inner))
+        setattr(module, name, timed)
+    try:
+        yield
+    finally:
+        for module, name, inner in saved:
+            setattr(module, name, inner)
+
+
 def _identify_ms(n_runs: int) -> dict:
     sc = scenario.load(ROOT / "scenarios" / "f14_3211.toml")
     case = next(c for c in sc.cases if c.params["noise.level"] == 0.1)
@@ -42,13 +79,17 @@ def _identify_ms(n_runs: int) -> dict:
     out = {}
     for name, fn in IDENTIFIERS.items():
         fn(records[0], Settings())  # warm caches (CZT plan, noise kernel)
-        times = []
-        for rec in records:
-            t0 = time.perf_counter()
-            fn(rec, Settings())
-            times.append(1e3 * (time.perf_counter() - t0))
+        times, spent = [], [0.0]
+        with _timed_covariance(name, spent):
+            for rec in records:
+                t0 = time.perf_counter()
+                fn(rec, Settings())
+                times.append(1e3 * (time.perf_counter() - t0))
         out[name] = {"median_ms": statistics.median(times),
                      "p90_ms": float(np.percentile(times, 90)), "runs": n_runs}
+        if name in _COVARIANCE_FUNCTIONS:
+            out[name]["covariance_share"] = 1e3 * spent[0] / sum(times)
+            out[name]["covariance_ms_mean"] = 1e3 * spent[0] / n_runs
     return out
 
 
@@ -187,6 +228,13 @@ def _markdown(r) -> str:
                   + ("met" if d["median_ms"] <= limit else "NOT met"))
         lines.append(f"| {name} | {d['median_ms']:.2f} | {d['p90_ms']:.2f} | {d['runs']} | "
                      f"{target} |")
+    shares = {k: d for k, d in r["identify"].items() if "covariance_share" in d}
+    if shares:
+        lines += ["", "## The standard errors' share of each method's time (same runs)", "",
+                  "| method | covariance ms per identification (mean) | share of its time |",
+                  "|---|---|---|"]
+        lines += [f"| {k} | {d['covariance_ms_mean']:.2f} | {d['covariance_share']:.0%} |"
+                  for k, d in shares.items()]
     eff = t2["parallel_efficiency"]
     lines += ["", f"## table2 scenario ({t2['identifications']} identifications: 2 inputs x 7 "
               f"levels x 2 methods x {t2['seeds']} seeds)", "",
