@@ -33,8 +33,13 @@ colored residuals; SIDPAC ``colores``), both in ``extra``:
 
 - white: ``s^2 (S^T S)^-1``, ``s^2 = r^T r / (N - p)``, ``S`` the sensitivities, ``r`` the
   residual;
-- coloured: ``(S^T S)^-1 [sum_i sum_j S_i R_rr(i - j) S_j^T] (S^T S)^-1`` with ``R_rr`` the
-  unbiased estimate of the residual's autocorrelation at every lag (as ``colores``).
+- coloured: ``(S^T S)^-1 [sum_i sum_j S_i R_vv(i - j) S_j^T] (S^T S)^-1`` with ``R_vv`` the
+  noise's autocorrelation, evaluated in the frequency domain with the record's noise spectrum
+  (:func:`bench.identify.covariance.noise_spectrum` of the residual: the local polynomial method,
+  which removes the LOES mismatch and the transients before the spectrum is estimated; Ljung 9.4).
+  SIDPAC's ``colores`` takes the residual's own autocorrelation at every lag for ``R_vv``, which
+  counts the deterministic mismatch as noise (bars too large on a high-order plant); it remains
+  the figure where the record has fewer DFT bins than one local fit.
 
 The coloured one is reported as ``std_error`` (setting ``covariance = "white"``: the white one,
 :mod:`bench.identify.covariance`): residuals of a LOES fitted to flight data are
