@@ -34,7 +34,10 @@ transforms at the grid points are correlated (``K``, Dirichlet kernels), the cov
 sandwich ``A^-1 S^T K S A^-1 sigma^2`` with ``A = S^T S`` and ``sigma^2`` estimated from the
 residuals with the exact degrees of freedom ``tr K - tr(A^-1 S^T K S)``. ``std_theta`` is by
 default the coloured-noise form ``A^-1 S^T D K D S A^-1`` with ``D`` the residual's smoothed
-spectrum (:mod:`bench.identify.covariance`, setting ``covariance``); both are in ``extra``.
+spectrum (:mod:`bench.identify.covariance`, setting ``covariance``); both are in ``extra``. Both
+estimate the noise from the residual cleared of the LOES's directions, of a smooth mismatch
+``U(w) Delta(w)`` and of the leakage of the record's end transients (:func:`_nuisance`): the two
+deterministic parts of a residual, which do not scatter from run to run.
 Other forms than ``q`` report the white-noise figure only (``extra["covariance"]`` says so).
 """
 
@@ -396,7 +399,7 @@ def _mismatch_directions(omega_rad_s, u, p, degree=MISMATCH_DEGREE):
 
 
 def covariance(jac, resid, kernel, dt, omega_rad_s=None, u=None, degree=MISMATCH_DEGREE,
-               kernel_factor=None):
+               kernel_factor=None, record_s=None):
     """Sandwich covariance of the OEM parameters under white output noise (module docstring).
 
     The noise variance is estimated from the residual after removing, besides the LOES
@@ -405,13 +408,16 @@ def covariance(jac, resid, kernel, dt, omega_rad_s=None, u=None, degree=MISMATCH
     deterministic, and counting it as noise would inflate the error bars at low noise. Degrees of
     freedom are exact for white noise: ``tr K - tr(H K)`` with ``H`` the hat matrix of both.
     ``kernel_factor`` is :func:`noise_kernel_factor` of the same kernel if at hand (every product
-    with ``K`` is taken through it). Returns ``(cov, sigma_time)``: the covariance and the
-    estimated time-domain noise std.
+    with ``K`` is taken through it). With ``record_s`` (the record's length ``T``, one output)
+    the leakage of the end transients is cleared as well (:func:`_nuisance`). Returns
+    ``(cov, sigma_time)``: the covariance and the estimated time-domain noise std.
     """
     jr, rr = _stack(jac), _stack(resid)
     p = jr.shape[1]
     cols = [jr]
-    mismatch = _mismatch_directions(omega_rad_s, u, p, degree)
+    w = _factor(kernel) if kernel_factor is None else kernel_factor
+    mismatch = (_mismatch_directions(omega_rad_s, u, p, degree) if record_s is None
+                else _nuisance(omega_rad_s, u, p, record_s, w.shape[1]))
     if mismatch is not None:
         cols.append(mismatch)
     cols.append(rr[:, None])
@@ -422,7 +428,6 @@ def covariance(jac, resid, kernel, dt, omega_rad_s=None, u=None, degree=MISMATCH
     r_fac = scipy.linalg.lapack.dgeqrf(fitted)[0]
     r_inv = np.triu(scipy.linalg.lapack.dtrtri(r_fac[:k, :k])[0])
     a_inv = r_inv[:p, :p] @ r_inv[:p, :p].T    # (J^T J)^-1 = R11^-1 R11^-T
-    w = _factor(kernel) if kernel_factor is None else kernel_factor
     wf = w.T @ fitted[:, :k]                   # K = W W^T: x^T K x' = (W^T x)^T (W^T x')
     m = wf[:, :p].T @ wf[:, :p]
     wq = wf @ r_inv                            # W^T Q, Q the orthonormal basis
@@ -451,8 +456,9 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
         reason = f"{reason}; the equation-error step found no stable LOES at any delay"
     n = len(record.outputs)
     kind = colcov.choice(settings)   # bench.identify.covariance: white and coloured bounds
-    cv = colcov.covariances(_stack(jac), _stack(resid), noise_kernel_factor(n, record.dt, omega),
-                            omega, n * record.dt, _mismatch_directions(omega, u, jac.shape[1]))
+    w = noise_kernel_factor(n, record.dt, omega)
+    cv = colcov.covariances(_stack(jac), _stack(resid), w, omega, n * record.dt,
+                            _nuisance(omega, u, jac.shape[1], n * record.dt, w.shape[1]))
     cov, sigma = cv[f"cov_{kind}"], float(np.sqrt(cv["var_white"]) / record.dt)
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     cost = 0.5 * float(np.vdot(resid, resid).real)
@@ -468,6 +474,33 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
     return Estimate(method=NAME, theta=theta[:5], std_theta=std[:5], cov=cov[:5, :5], cost=cost,
                     iterations=iters, converged=converged, reason=reason,
                     band_rad_s=tuple(settings.band_rad_s), extra=extra)
+
+
+LEAK_DEGREE = 3
+"""Degree (Chebyshev, log w) of the start and end transients' leakage directions: 16 real
+directions, against 36 for degree 8 (first tried, 0.95-1.14 on the F-16 too), so that a 30 s
+record's band keeps most of its noise degrees of freedom."""
+
+
+def _nuisance(omega_rad_s, u, p, record_s, noise_rank):
+    """Directions the residual is cleared of before its noise is estimated (module docstring):
+    the smooth mismatch ``U(w) Delta(w)`` (:func:`_mismatch_directions`) and the leakage of the
+    record's end transients, ``I(w) - exp(-j w T) E(w)`` with ``I``, ``E`` smooth (the response
+    to the states at the record's start and end: Pintelon & Schoukens, 2nd ed., ch. 6, the
+    transient term of a finite record), Chebyshev series of :data:`LEAK_DEGREE` in log w with
+    complex coefficients. A set is used only while the directions with the LOES's ``p`` take at
+    most half of ``noise_rank``, the real degrees of freedom of the band's noise (the kernel's
+    rank): the leakage first dropped, then the mismatch; None where neither fits."""
+    mismatch = _mismatch_directions(omega_rad_s, u, p)
+    if mismatch is None or 2 * (p + mismatch.shape[1]) > noise_rank:
+        return None
+    cheb = _chebyshev(np.asarray(omega_rad_s, dtype=float).tobytes(), MISMATCH_DEGREE)
+    cheb = cheb[:, : LEAK_DEGREE + 1]         # T_0 .. T_LEAK_DEGREE of the same variable
+    late = np.exp(-1j * np.asarray(omega_rad_s) * record_s)[:, None]
+    leak = _stack(np.concatenate([cheb, 1j * cheb, late * cheb, 1j * late * cheb], axis=1))
+    if 2 * (p + mismatch.shape[1] + leak.shape[1]) > noise_rank:
+        return mismatch
+    return np.concatenate([mismatch, leak], axis=1)
 
 
 def _stacked_kernel_factor(w, outputs):

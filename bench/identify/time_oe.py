@@ -33,8 +33,13 @@ colored residuals; SIDPAC ``colores``), both in ``extra``:
 
 - white: ``s^2 (S^T S)^-1``, ``s^2 = r^T r / (N - p)``, ``S`` the sensitivities, ``r`` the
   residual;
-- coloured: ``(S^T S)^-1 [sum_i sum_j S_i R_rr(i - j) S_j^T] (S^T S)^-1`` with ``R_rr`` the
-  unbiased estimate of the residual's autocorrelation at every lag (as ``colores``).
+- coloured: ``(S^T S)^-1 [sum_i sum_j S_i R_vv(i - j) S_j^T] (S^T S)^-1`` with ``R_vv`` the
+  noise's autocorrelation, evaluated in the frequency domain with the record's noise spectrum
+  (:func:`bench.identify.covariance.noise_spectrum` of the residual: the local polynomial method,
+  which removes the LOES mismatch and the transients before the spectrum is estimated; Ljung 9.4).
+  SIDPAC's ``colores`` takes the residual's own autocorrelation at every lag for ``R_vv``, which
+  counts the deterministic mismatch as noise (bars too large on a high-order plant); it remains
+  the figure where the record has fewer DFT bins than one local fit.
 
 The coloured one is reported as ``std_error`` (setting ``covariance = "white"``: the white one,
 :mod:`bench.identify.covariance`): residuals of a LOES fitted to flight data are
@@ -203,10 +208,13 @@ def _free(phi, n):
     return x[1:]
 
 
-def covariances(sens, resid):
+def covariances(sens, resid, inputs=None, dt=None):
     """White and coloured-residual covariances of an output-error fit (module docstring).
 
-    Returns ``(cov_white, cov_coloured)``.
+    With ``inputs`` and ``dt`` the noise spectrum is the record's
+    (:func:`bench.identify.covariance.noise_spectrum` of the residual: the LOES mismatch and
+    the transients removed); without them, or where the record is too short for it, the
+    residual's own spectrum (``colores``). Returns ``(cov_white, cov_coloured)``.
     """
     n, p = sens.shape
     info_inv = np.linalg.pinv(sens.T @ sens)
@@ -215,11 +223,15 @@ def covariances(sens, resid):
     # sum_i sum_j S_i R(i - j) S_j^T = sum_k R(k) sum_j S_{j+k} S_j^T, evaluated by FFT with
     # enough zero padding that no lag wraps
     size = 1 << int(np.ceil(np.log2(2 * n - 1)))
-    lag_sums = np.fft.irfft(np.abs(np.fft.rfft(resid, size)) ** 2, size)
-    lags = np.arange(size)
-    counts = n - np.minimum(lags, size - lags)   # N - |k| of the two-sided lags
-    r_unbiased = np.where(counts > 0, lag_sums / np.maximum(counts, 1), 0.0)
-    spec_r = np.fft.rfft(r_unbiased).real      # an even sequence: real spectrum
+    spec = None if inputs is None else colcov.noise_spectrum(inputs, resid, dt)
+    if spec is not None:
+        spec_r = spec.at(2.0 * np.pi * np.fft.rfftfreq(size, dt))
+    else:
+        lag_sums = np.fft.irfft(np.abs(np.fft.rfft(resid, size)) ** 2, size)
+        lags = np.arange(size)
+        counts = n - np.minimum(lags, size - lags)   # N - |k| of the two-sided lags
+        r_unbiased = np.where(counts > 0, lag_sums / np.maximum(counts, 1), 0.0)
+        spec_r = np.fft.rfft(r_unbiased).real      # an even sequence: real spectrum
     spec_s = np.fft.rfft(sens, size, axis=0)
     weight = np.full(size // 2 + 1, 2.0)
     weight[0] = weight[-1] = 1.0
@@ -270,7 +282,7 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
     sol = _fit(record, theta0, use_ends, int(_setting(settings, "max_iter")),
                settings.tau_max_s)
     theta, resid, sens = sol.x, sol.fun, -sol.jac
-    white, coloured = covariances(sens, resid)
+    white, coloured = covariances(sens, resid, record.inputs, record.dt)
     converged = bool(sol.success)  # acceptance (stability, bounds) is the bench's
     reason = str(sol.message) if sol.success else f"not converged: {sol.message}"
     kind = colcov.choice(settings)
