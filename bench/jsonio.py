@@ -7,7 +7,7 @@ import math
 import os
 from pathlib import Path
 
-__all__ = ["clean", "dumps", "write_text_atomic"]
+__all__ = ["clean", "dumps", "write_json", "write_text_atomic"]
 
 
 def clean(obj):
@@ -25,9 +25,16 @@ def clean(obj):
     return obj
 
 
-def dumps(doc) -> str:
-    """The document as indented JSON text with a final newline."""
-    return json.dumps(clean(doc), indent=2, sort_keys=False) + "\n"
+def dumps(doc, indent: int | None = 2) -> str:
+    """The document as strict JSON text (RFC 8259: no NaN or Infinity tokens) with a final
+    newline. A number that is not finite is written ``null``: where a statistic is undefined,
+    the document says why beside it (a ``reason``), the writer only keeps the file valid."""
+    return json.dumps(clean(doc), indent=indent, sort_keys=False, allow_nan=False) + "\n"
+
+
+def write_json(path, doc) -> Path:
+    """Write ``doc`` to ``path`` as strict JSON (:func:`dumps`), atomically."""
+    return write_text_atomic(path, dumps(doc))
 
 
 def write_text_atomic(path, text: str) -> Path:

@@ -35,6 +35,7 @@ from bench import scenario as scenario_mod
 from bench.design import tune as design
 from bench.errors import ScenarioError
 from bench.inputs import make_input, relative_peak_factor
+from bench.jsonio import write_json
 from bench.report.labels import QUANTITIES
 from bench.study import harness
 from bench.study.prepare import time_grid
@@ -318,8 +319,7 @@ def write_report(studies, out_dir) -> Path:
               + " ".join(str(sc.path) for _, sc in studies) + f" --out {out_dir}`", ""]
     path = out_dir / "inputs.md"
     path.write_text("\n".join(lines))
-    (out_dir / "inputs.json").write_text(json.dumps(
-        {"schema_version": 1, "studies": summaries}, indent=2, default=float) + "\n")
+    write_json(out_dir / "inputs.json", {"schema_version": 1, "studies": summaries})
     return path
 
 
@@ -337,7 +337,7 @@ def run_study(scenario_path, out_dir, seeds: int | None = None, workers: int | N
         harness.run_study(sc, seeds or sc.seeds, store,
                           workers=workers or harness.default_workers())
         doc = result_document(store)
-        (out_dir / "results.json").write_text(json.dumps(doc, indent=2, default=float) + "\n")
+        write_json(out_dir / "results.json", doc)
         report.write_report(store, out_dir, doc)
     return doc, sc
 

@@ -13,12 +13,12 @@ the same blocks to the HTML page (``bench.report.page``), so both say the same t
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
 
 from bench import loes
+from bench.jsonio import write_json
 from bench.noise import add_noise, run_rng
 from bench.report.blocks import (
     Bullets,
@@ -568,9 +568,8 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
         main = main + comparison
         (out_dir / "table2.md").write_text(to_markdown(main))
         _write_csv(out_dir / "table2.csv", rows)
-        (out_dir / "table2.json").write_text(json.dumps(
-            {"schema_version": 1, "scenario": doc["scenario"], "rows": rows, **claims},
-            indent=2, allow_nan=False, default=lambda o: None) + "\n")
+        write_json(out_dir / "table2.json",
+                   {"schema_version": 1, "scenario": doc["scenario"], "rows": rows, **claims})
         written += [out_dir / "table2.md", out_dir / "table2.csv", out_dir / "table2.json"]
     written += write_league_plot(table, out_dir)
     written += _time_histories(store, doc, out_dir)
@@ -596,8 +595,7 @@ def _flying_qualities(store, out_dir, doc, main, lead, evaluation, made) -> list
     from bench.report.page import write_html
 
     p = out_dir / "fq.json"
-    p.write_text(json.dumps({"schema_version": 1, "scenario": doc["scenario"],
-                             "cases": evaluation}, indent=2, allow_nan=False) + "\n")
+    write_json(p, {"schema_version": 1, "scenario": doc["scenario"], "cases": evaluation})
     written = [p, *fq_plots.write_fq_plots(store, out_dir, evaluation)]
     written.append(write_html(store, out_dir, doc, main, evaluation,
                               plots=[q for q in (*made, *written) if q.suffix == ".png"],

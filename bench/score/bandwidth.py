@@ -207,6 +207,10 @@ def dropback(num, den, delay_s: float = 0.0, hold_s: float | None = None) -> dic
     _, theta_step = scipy.signal.step((num, np.polymul(den, [1.0, 0.0])), T=t)
     db = theta_step[-1] / q_ss - hold_s  # attitude at release minus steady attitude, / q_ss
     qpeak = float(np.max(q_step / q_ss))
+    if not (math.isfinite(db) and math.isfinite(qpeak)):  # a pole all but on the axis
+        return {"db_over_qss_s": None, "qpeak_over_qss": None, "hold_s": float(hold_s),
+                "reason": f"the step response is not finite over the {hold_s:.3g} s hold "
+                          "(a pole all but on the imaginary axis): no steady pitch rate"}
     inside, why = gibson_region(db, qpeak)
     return {"db_over_qss_s": float(db), "qpeak_over_qss": qpeak, "hold_s": float(hold_s),
             "in_region": inside, "region_reason": why}

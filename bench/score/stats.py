@@ -52,7 +52,9 @@ def case_stats(runs: list[dict], truth: dict, bound: dict | None = None,
         n = len(x)
         if n == 0:
             stats[key] = {"mean": None, "std": None, "bias": None, "rmse": None,
-                          "std_error_mean": None, "n": 0}
+                          "std_error_mean": None, "n": 0,
+                          "reason": (f"none of {len(runs)} runs converged" if not ok else
+                                     f"no finite {key} among {len(ok)} converged runs")}
             continue
         t = truth[key]
         std = float(np.std(x, ddof=1)) if n > 1 else 0.0
