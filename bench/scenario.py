@@ -333,18 +333,28 @@ class Scenario:
     cases: tuple[Case, ...]
     digest: str
     raw: dict = field(repr=False)
-
-    @property
-    def base_dir(self) -> Path:
-        return self.path.parent
+    base_dir: Path = field(default=Path("."), repr=False)
+    """The scenario file's folder, absolute (resolved once, at load): every relative path of
+    the file (plant model, JSBSim aircraft folder, FMU, recorded input) holds from here, in
+    this process and in a worker started in any other folder (``bench.study.prepare``). The
+    paths stay as written in the cases: record keys and digests hash them."""
 
     def file_digests(self) -> dict[str, str]:
         """SHA-256 of every file the cases read besides the scenario (the plant model file, the
         plant kind's ``PATH_KEYS`` such as an FMU and its reference model, an input kind's
         file), so a resumed study can tell that one of them changed."""
+
+        return {str(path): hashlib.sha256(path.read_bytes()).hexdigest()
+                for path in self.files() if path.is_file()}
+
+    def files(self) -> list[Path]:
+        """Absolute paths of every file or folder the cases read besides the scenario: the plant
+        model file, the plant kind's ``PATH_KEYS`` (an FMU, its reference model), a JSBSim
+        aircraft given as a folder, an input kind's file; what a worker must be able to read
+        (``bench.study.harness``)."""
         from bench import plants
 
-        out = {}
+        out: dict[Path, None] = {}
         for case in self.cases:
             keys = [("plant", "model"),
                     *(("plant", k) for k in plants.kind(case.plant["kind"]).path_keys),
@@ -352,10 +362,11 @@ class Scenario:
             for table, key in keys:
                 name = getattr(case, table).get(key)
                 if isinstance(name, str) and name:
-                    path = (self.base_dir / name).resolve()
-                    if path.is_file() and str(path) not in out:
-                        out[str(path)] = hashlib.sha256(path.read_bytes()).hexdigest()
-        return out
+                    out.setdefault((self.base_dir / name).resolve())
+            aircraft = case.plant.get("aircraft") if case.plant["kind"] == "jsbsim" else None
+            if isinstance(aircraft, str) and (self.base_dir / aircraft).is_dir():
+                out.setdefault((self.base_dir / aircraft).resolve())
+        return list(out)
 
 
 def _resolve_plant(where, base_dir, plant) -> tuple[dict, list[str]]:
@@ -732,7 +743,7 @@ def loads(text: str, path: Path | str = "<string>") -> Scenario:
         raise _error(problems)
     keys = list(matrix)
     combos = list(itertools.product(*(matrix[k] for k in keys))) if keys else [()]
-    cases, base_dir = [], path.parent
+    cases, base_dir = [], path.parent.resolve()
     in_cases: dict[str, list[str]] = {}
     chosen_all = [dict(zip(keys, combo, strict=True)) for combo in combos]
     variants = [_variant(raw, chosen) for chosen in chosen_all]
@@ -761,7 +772,7 @@ def loads(text: str, path: Path | str = "<string>") -> Scenario:
     return Scenario(name=raw["name"], path=path, seed=raw.get("seed", 0),
                     seeds=raw.get("seeds", 100), description=raw.get("description", ""),
                     matrix=matrix, report=_with_defaults("report", report),
-                    cases=tuple(cases), digest=digest, raw=raw)
+                    cases=tuple(cases), digest=digest, raw=raw, base_dir=base_dir)
 
 
 def load(path) -> Scenario:

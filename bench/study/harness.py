@@ -26,7 +26,7 @@ import math
 import os
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, CancelledError, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +42,13 @@ from bench.score.n_alpha import flight_condition_doc
 from bench.study.prepare import NO_CRLB_IN_TURBULENCE, Prepared, plant_for, prepare_all
 from bench.study.results import provenance
 from bench.study.store import SCHEMA_VERSION, STORE_NAME, Store, StoreError
+from bench.study.workers import (
+    blas_threads,
+    numeric_versions,
+    one_blas_thread,
+    unreadable,
+    version_mismatch,
+)
 from bench.turbulence import Turbulence, draw_seed, gust_history
 
 __all__ = ["run_one", "run_study", "open_store", "check_scheduler", "default_workers",
@@ -195,13 +202,32 @@ def _die_with_parent():
         pass
 
 
-def _chunk(preps, seed, case_index: int, run_indices: list[int]) -> list[dict]:
+def _chunk(preps, seed, case_index: int, run_indices: list[int]) -> tuple[list[dict], int]:
+    """Runs of one case with one BLAS thread wherever the task runs (``bench.study.workers``):
+    their rows, and the thread count they had (the store's ``blas_threads`` says so)."""
     prep = preps[case_index]
-    return [run_one(prep, seed, k) for k in run_indices]
+    with one_blas_thread():
+        return [run_one(prep, seed, k) for k in run_indices], blas_threads()
 
 
-def _worker_chunk(case_index: int, run_indices: list[int]) -> list[dict]:
+def _worker_chunk(case_index: int, run_indices: list[int]) -> tuple[list[dict], int]:
     return _chunk(_WORKER["preps"], _WORKER["seed"], case_index, run_indices)
+
+
+class _Collector:
+    """Writes each finished chunk to the store as it arrives (one transaction: a run is either
+    stored whole or not at all), counts it on the progress bar, and notes the tasks' largest
+    BLAS thread count."""
+
+    def __init__(self, store: Store, bar):
+        self.store, self.bar, self.threads, self.stored = store, bar, 0, 0
+
+    def __call__(self, result: tuple[list[dict], int]):
+        rows, threads = result
+        self.store.put_runs(rows)
+        self.threads, self.stored = max(self.threads, threads), self.stored + len(rows)
+        if self.bar:
+            self.bar.update(len(rows))
 
 
 def _chunks(todo: dict[int, list[int]], size: int):
@@ -339,18 +365,20 @@ def run_study(sc, seeds: int, store: Store, workers: int = 1, progress=None,
     todo = {c: ks for c, ks in todo.items() if ks}
     total = sum(len(ks) for ks in todo.values())
     bar = progress(total) if progress else None
-    if dask_address:
-        _run_dask(sc, _lean(preps), todo, store, dask_address, chunk_size, bar)
-    elif workers <= 1:
-        for case_index, ks in _chunks(todo, chunk_size):
-            rows = [run_one(preps[case_index], sc.seed, k) for k in ks]
-            store.put_runs(rows)
-            if bar:
-                bar.update(len(rows))
-    else:
-        _run_parallel(sc, _lean(preps), todo, store, workers, chunk_size, bar)
-    if bar:
-        bar.close()
+    collect = _Collector(store, bar)
+    try:
+        if dask_address:
+            _run_dask(sc, _lean(preps), todo, dask_address, chunk_size, collect)
+        elif workers <= 1:
+            for case_index, ks in _chunks(todo, chunk_size):
+                collect(_chunk(preps, sc.seed, case_index, ks))
+        else:
+            _run_parallel(sc, _lean(preps), todo, workers, chunk_size, collect)
+    finally:
+        if bar:
+            bar.close()
+        if collect.stored:
+            store.set_meta({"blas_threads": collect.threads})
     return time.perf_counter() - t0
 
 
@@ -367,7 +395,27 @@ def check_scheduler(address: str) -> None:
         raise BenchError(f"--dask {address}: cannot reach the scheduler ({exc})") from None
 
 
-def _run_dask(sc, preps, todo, store, address, chunk_size, bar):
+def _check_workers(client, address: str, files) -> None:
+    """Before the first run: every worker has the client's numeric versions and can read every
+    file the cases need (``bench.study.workers``); else one line naming the worker."""
+    here = numeric_versions()
+    for worker, theirs in sorted(client.run(numeric_versions).items()):
+        mismatch = version_mismatch(here, theirs)
+        if mismatch:
+            raise BenchError(f"--dask {address}: worker {worker} has {mismatch}: its runs "
+                             "would not be this study's numbers; install the same versions")
+    paths = [str(f) for f in files]
+    for worker, problem in sorted(client.run(unreadable, paths).items()):
+        if problem:
+            raise BenchError(f"--dask {address}: worker {worker} cannot read {problem}; the "
+                             "scenario's files must be at the same absolute paths on every "
+                             "worker (a shared file system)")
+
+
+def _run_dask(sc, preps, todo, address, chunk_size, collect):
+    """The chunks on a Dask scheduler. A worker lost mid-study loses nothing: the scheduler
+    runs its tasks elsewhere, and a run stored twice is kept once (the store's primary key).
+    A scheduler lost ends the study with one line; the stored runs stay (``--resume``)."""
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -378,17 +426,22 @@ def _run_dask(sc, preps, todo, store, address, chunk_size, bar):
     except OSError as exc:
         raise BenchError(f"--dask {address}: cannot reach the scheduler ({exc})") from None
     with client:
+        _check_workers(client, address, sc.files())
         preps_future = client.scatter(preps, broadcast=True)
         futures = [client.submit(_chunk, preps_future, sc.seed, c, ks, pure=False)
                    for c, ks in _chunks(todo, chunk_size)]
-        for fut in as_completed(futures):
-            rows = fut.result()
-            store.put_runs(rows)
-            if bar:
-                bar.update(len(rows))
+        try:
+            for fut in as_completed(futures):
+                collect(fut.result())
+        except (CancelledError, OSError, TimeoutError) as exc:
+            if client.status == "running":
+                raise
+            raise BenchError(f"--dask {address}: lost the scheduler ({type(exc).__name__}) "
+                             f"after {collect.stored} runs of this session were stored; "
+                             "continue with --resume") from None
 
 
-def _run_parallel(sc, preps, todo, store, workers, chunk_size, bar):
+def _run_parallel(sc, preps, todo, workers, chunk_size, collect):
     with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
                              initargs=(preps, sc.seed)) as pool:
         pending = {pool.submit(_worker_chunk, c, ks) for c, ks in _chunks(todo, chunk_size)}
@@ -396,10 +449,7 @@ def _run_parallel(sc, preps, todo, store, workers, chunk_size, bar):
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
-                    rows = fut.result()
-                    store.put_runs(rows)
-                    if bar:
-                        bar.update(len(rows))
+                    collect(fut.result())
         except BaseException:
             for fut in pending:
                 fut.cancel()
