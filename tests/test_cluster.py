@@ -360,3 +360,14 @@ def test_one_blas_thread_inside_the_block():
 
     with workers.one_blas_thread():
         assert workers.blas_threads() == 1
+
+
+@pytest.mark.slow
+def test_the_scale_tool_measures_a_small_study():
+    from bench.tools import scale
+
+    r = scale.measure(runs=50, workers=2, store_rows=200)
+    assert r["runs"] == 50 and r["store_writes"] == 2  # chunks of 25
+    assert r["identifications_per_s"] == pytest.approx(50 / r["wall_s"])
+    assert 0 < r["store_write_s"] < r["wall_s"] and r["workers_cpu_s"] > 0
+    assert r["store_ceiling_rows"] == 200 and r["store_ceiling_rows_per_s"] > 0
