@@ -13,9 +13,8 @@ Per case and quantity (zeta, omega, tau, 1/T_theta2), over the runs kept:
   standard error exceeds 15 % (the ratio b0/b1 is then not near normal) -- the exclusions of
   issue 22's done-when.
 
-TEMPORARY runaway filter (a stand-in until the acceptance rule of ``bench/score/acceptance.py``
-merges; not a rule of the package): a run is kept when it converged, both LOES poles lie in the
-band and none of a1, a0, tau sits on its bound (a1 = 0, a0 at its floor, tau at tau_max).
+The runs kept are those the bench's acceptance rule accepts (``bench.score.acceptance``: a
+run's ``converged``), as in every study statistic.
 
 The runs are the study's own (``bench.study.harness.run_one``: same seeds, same records).
 """
@@ -31,27 +30,15 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import loes, scenario
+from bench import scenario
 from bench.study import harness
 from bench.study.prepare import prepare
 
-__all__ = ["QUANTITIES", "case_figures", "kept", "main", "robust_figures"]
+__all__ = ["QUANTITIES", "case_figures", "main", "robust_figures"]
 
 QUANTITIES = ("zeta", "omega_rad_s", "tau_s", "inv_t_theta2_rad_s")
 _MAD_TO_STD = 1.4826          # 1 / Phi^-1(3/4): MAD of a normal sample to its std
 _Z95 = 1.959964
-
-
-def kept(row, band_rad_s, tau_max_s) -> bool:
-    """The TEMPORARY runaway filter of the module docstring."""
-    if not row["converged"]:
-        return False
-    est = row["estimate"]
-    theta = [est.get(k) for k in loes.PARAMS]
-    if any(v is None or not np.isfinite(v) for v in theta):
-        return False
-    on_bound = (theta[2] <= 1e-9 or theta[3] <= 2e-9 or theta[4] >= tau_max_s - 1e-9)
-    return loes.poles_in_band(theta, band_rad_s) and not on_bound
 
 
 def robust_figures(values, std_errors) -> dict:
@@ -77,7 +64,7 @@ def _std_errors(row, key):
 def case_figures(rows, band_rad_s, tau_max_s, std_key=None) -> dict:
     """Every quantity's figures over the kept runs of one case, with its exclusions; the
     standard errors are the reported ones, or ``extra[std_key]`` (e.g. ``std_error_white``)."""
-    good = [r for r in rows if kept(r, band_rad_s, tau_max_s)]
+    good = [r for r in rows if r["converged"]]  # accepted by the bench's rule
     rows_se = [_std_errors(r, std_key) for r in good]
     out = {"runs": len(rows), "kept": len(good)}
     for q in QUANTITIES:
@@ -100,7 +87,7 @@ def _one_case(args):
     case = sc.cases[index]
     prep = prepare(case, sc.base_dir)
     t0 = time.perf_counter()
-    rows = [harness.run_one(prep, sc.seed, k) for k in range(seeds)]
+    rows = [harness.run_one(prep, sc.seed, k).to_row() for k in range(seeds)]
     ident_ms = 1e3 * float(np.median([r["seconds"] for r in rows]))
     band = tuple(case.identify.get("band_rad_s", (0.1, 10.0)))
     tau_max = float(case.identify.get("tau_max_s", 0.3))
