@@ -343,9 +343,9 @@ def _identify_warnings(doc, settings) -> list[str]:
     from bench import loes
 
     out = []
-    if not doc["identifier_converged"]:
+    if not doc.get("identifier_converged", doc["converged"]):
         out.append(f"not converged: {doc['reason']}")
-    if doc["refusal"] is not None:
+    if doc.get("refusal") is not None:
         out.append(f"refused by the bench: {doc['refusal']}: {doc['refusal_detail']}")
     if doc.get("form", "q") != "q":
         return out

@@ -56,7 +56,7 @@ _CS_STEP = 1e-30  # complex-step derivative: exact to rounding for a polynomial 
 @dataclass(frozen=True)
 class Quantity:
     """One quantity a form scores: what statistics, the gate, reports, ``tune`` and ``export``
-    loop over (CONTRACT "Scored quantities per form").
+    loop over (the documented scored quantities of each form).
 
     ``name`` is its result key (a parameter or a derived quantity of the form); its truth is the
     truth LOES's value of the same key (``bench.score.truth``); ``crlb`` says whether
@@ -472,7 +472,7 @@ QUANTITIES: dict[str, Quantity] = {q.name: q for q in (
        criteria=_DUTCH_CRITERIA),
     _q("tau_beta_s", "tau_beta", "s", "parameter", "ms", 1e3, 1),
 )}
-# what a study of each form scores, in report order (CONTRACT "Scored quantities per form"): the
+# what a study of each form scores, in report order (the documented names per form): the
 # q form's first three are the seed paper's Table 2
 _SCORED = {
     "q": ("zeta", "omega_rad_s", "tau_s", "inv_t_theta2_rad_s"),

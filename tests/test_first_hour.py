@@ -395,7 +395,9 @@ def test_no_flight_condition_says_no_category_was_given(no_fc_study):
     for name in ("summary.md", "report.html"):
         text = (no_fc_study / name).read_text()
         assert "No case could be judged: no flight-phase category was given" in text, name
-        assert not re.search(r"Category [ABC]\b", text), name
+        # Gibson's region's own scope ("for Category A precision pitch tracking", "Category A
+        # only") names no judged case
+        assert not re.search(r"Category [ABC]\b(?! only| precision)", text), name
 
 
 def test_summary_md_carries_the_levels_of_fq_json(f14_study):

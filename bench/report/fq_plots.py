@@ -185,8 +185,8 @@ def cap_zeta_plot(store, out_dir, evaluation: list[dict] | None = None) -> list[
         ax.set_title(f"{title}{off_note}\n{note}", fontsize=8)
         ax.legend(fontsize=7, loc="upper right")
         ax.grid(True, which="both", alpha=0.2)
-    fig.suptitle("CAP vs damping: MIL-F-8785C 3.2.2.1.2 Table IV, 3.2.2.1.1 Figures 1-3 "
-                 "(filled: run at Level 1 overall)")
+    fig.suptitle("CAP vs damping: MIL-F-8785C 3.2.2.1.2 Table IV, 3.2.2.1.1 Figures 1-3\n"
+                 "(filled: run at Level 1 overall)", fontsize=10)
     return save_figure(fig, out_dir, "fq_cap_zeta")
 
 
