@@ -158,9 +158,13 @@ def _identify_records(args):
     elif window == ["auto"]:
         window = "auto"
     output = args.output[0] if len(args.output) == 1 else args.output
+    extra = dict(channels or {})
+    if args.airspeed_column is not None:
+        extra["airspeed"] = args.airspeed_column
     records = read_record(args.data, args.time, args.input, output, rate_hz=args.rate,
                           window=window, input_scale=args.input_scale,
-                          output_unit=args.output_unit, hold=args.hold, channels=channels)
+                          output_unit=args.output_unit, hold=args.hold, channels=extra or None,
+                          accel_axis=args.accel_axis, accel_station_m=args.accel_station)
     return [remove_offsets(r, args.remove_offset) for r in records], channels
 
 
@@ -189,6 +193,10 @@ def _identify_one(args, settings, record, channels, report) -> dict:
     if form != forms.DEFAULT_FORM and (args.category is not None or report):
         raise _UsageError(f"--form {form}: --category and --report judge and plot the form "
                           "'q' only")
+    from bench.records import conventions
+
+    units = conventions.form_units(record.provenance, forms.get(form).outputs, args.output,
+                                   args.data)
     try:
         est = identify.get(args.method)(record, settings)
     except (np.linalg.LinAlgError, FloatingPointError, OverflowError, ValueError) as exc:
@@ -204,6 +212,12 @@ def _identify_one(args, settings, record, channels, report) -> dict:
                                else args.output},
                    "source": record.provenance}
     est_values = doc["estimate"]
+    conventions_doc, airspeed_column = conventions.describe(
+        record, args.input_scale, args.accel_axis, args.accel_station, args.airspeed_column,
+        units, band)
+    doc["conventions"] = conventions_doc
+    if args.airspeed is None and airspeed_column is not None and args.category is not None:
+        args.airspeed = airspeed_column  # the verdict's V from the record's own column
     if args.category is None and (args.n_alpha is not None or args.airspeed is not None
                                   or args.aircraft_class is not None):
         raise _UsageError("--n-alpha, --airspeed and --class are for the verdict: give "
@@ -245,6 +259,18 @@ def _identify_one(args, settings, record, channels, report) -> dict:
     else:  # the flight report's fit and plots are the q form's
         doc["failed"] = None if est.converged else f"the fit did not converge ({est.reason})"
     doc["warnings"] = _identify_warnings(doc, settings)
+    from bench.rest import end_of_record, rest_warning  # issue 23: leakage of a record not at rest
+
+    doc["rest_at_end"] = end_of_record(record.time_s, record.outputs, band[0], args.output)
+    if rest_warning(doc["rest_at_end"], band[0]):
+        doc["warnings"].append(rest_warning(doc["rest_at_end"], band[0]))
+    doc["warnings"] += conventions.warnings(conventions_doc)
+    from bench.score.record_ties import n_alpha_ties
+
+    alpha = (None if "alpha" not in record.channels else record.channels["alpha"]
+             * (math.pi / 180 if args.alpha_unit == "deg" else 1.0))
+    doc["n_alpha_ties"] = n_alpha_ties(doc, units[:2] == ["rad/s", "g"], airspeed_column,
+                                       args.airspeed_column, record.channels.get("nz"), alpha)
     if report:
         from bench.report.flight import write_identify_report
 
@@ -1005,9 +1031,19 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
                         "of input and output)")
     i.add_argument("--input-scale", type=float, default=1.0, metavar="K",
                    help="factor on the input (e.g. -1 for a stick positive nose down)")
-    i.add_argument("--output-unit", metavar="UNIT",
-                   help="unit of the output samples, converted: deg/s, deg, m/s^2, ... "
-                        "(default: the unit the file states)")
+    i.add_argument("--output-unit", metavar="UNIT", action="append",
+                   help="unit of the output samples, converted: deg/s, deg, g, m/s^2, ... "
+                        "(default: the unit the file states; an error when it disagrees); "
+                        "repeat it for several --output, in their order")
+    i.add_argument("--accel-axis", choices=("nz", "az"), default="nz",
+                   help="convention of accelerometer outputs (unit g) and --nz: nz, load "
+                        "factor positive up (default); az, body z positive down (nz = -az)")
+    i.add_argument("--accel-station", type=float, metavar="M",
+                   help="accelerometer's distance ahead of the c.g. (m): corrected to the c.g. "
+                        "with the pitch acceleration (default: unknown, not corrected)")
+    i.add_argument("--airspeed-column", metavar="COL",
+                   help="true airspeed column (m/s): its mean is V for the n/alpha ties "
+                        "(V/g x 1/T_theta2) and the verdict's --airspeed")
     i.add_argument("--method", default=_default_method(), choices=_methods(),
                    help="identifier (loes-bench list shows each with its settings)")
     i.add_argument("--hold", default="none", choices=_record_choices("HOLDS"),

@@ -39,6 +39,15 @@ its stick is held between samples, which adds half a sample to its effective del
 continuous ``Y_p``. :class:`DiscretePilot` steps it one sample at a time inside a plant's own
 simulation loop (JSBSim, FMU).
 
+Simulated plants (:func:`flown_by`: ``jsbsim``, ``fmu``): the plant's own loop steps a
+:class:`DiscretePilot` at the record's rate (``plant.fly``), the pilot perceiving the recorded
+attitude (JSBSim ``attitude/theta-rad``; an FMU's ``theta`` output, else its pitch rate
+integrated by the trapezoid rule) as a perturbation from trim. In turbulence the pilot flies the
+warm-up too (no excitation, no remnant there). The remnant's scale is the RMS of the pilot's
+stick in the same run flown without remnant (the first pass), as for linear plants, so a run
+costs two simulations; its draws come from the generator handed in (the harness's second child
+of the run's ``SeedSequence``), so a run is the same bit for bit wherever it runs.
+
 Linear plants (:func:`closed_loop`): python-control interconnects the rational parts (the
 plant without its delay, the gust path, ``theta = q / s``); they are sampled exactly for held
 inputs, each input with its own delay as whole samples plus the exact fractional remainder (the
@@ -63,7 +72,7 @@ from bench.plants.base import Simulation
 
 __all__ = ["Pilot", "PILOT_KINDS", "PILOT_PARAMS", "DiscretePilot", "crossover_gain",
            "resolve_gain", "remnant_draws", "airframe", "sampled", "closed_loop",
-           "pilot_problems", "pilot_from_table"]
+           "pilot_problems", "pilot_from_table", "flown_by", "STEPPED_KINDS"]
 
 PILOT_KINDS = ("attitude",)
 # the keys of [pilot] (the interface names first), their defaults (module docstring) and rules
@@ -348,6 +357,41 @@ def closed_loop(plant, pilot: Pilot, time_s, excitation, gust_m_s=None, gust_num
                       channels={"excitation": r, "theta": theta, "pilot_stick": p,
                                 "remnant": remnant, "gust_m_s": wg},
                       info={"pilot_gain": float(pilot.gain)})
+
+
+STEPPED_KINDS = ("jsbsim", "fmu")
+"""Plant kinds whose own simulation steps the pilot (``plant.fly``); ``tf`` is closed exactly."""
+
+
+def flown_by(plant, pilot: Pilot, time_s, excitation, rng: np.random.Generator | None = None,
+             turbulence=None) -> Simulation:
+    """A simulated plant (``plant.fly``) flown by ``pilot`` holding attitude while
+    ``excitation`` is injected, in one realisation of ``turbulence`` (module docstring).
+
+    Returns the plant's :class:`Simulation`: ``inputs`` the stick, ``outputs`` the plant's
+    output; ``channels`` add ``excitation``, ``theta`` (perceived attitude perturbation),
+    ``pilot_stick`` (the pilot's part with its remnant) and ``remnant``; ``info`` the
+    ``pilot_gain``.
+    """
+    time_s = np.asarray(time_s, dtype=float)
+    dt = float(time_s[1] - time_s[0])
+    pilot = resolve_gain(pilot, plant.frequency_response)
+    first = plant.fly(time_s, excitation, pilot, remnant=None, turbulence=turbulence)
+    if pilot.remnant <= 0.0:
+        return first
+    if rng is None:
+        raise ValueError("flown_by: pilot.remnant > 0 needs rng")
+    rms = float(np.sqrt(np.mean(np.square(first.channels["pilot_stick"]))))
+    remnant = pilot.remnant * rms * remnant_draws(rng, len(time_s), dt, pilot)
+    return plant.fly(time_s, excitation, pilot, remnant=remnant, turbulence=turbulence)
+
+
+def stepped_channels(pilot: Pilot, excitation, remnant, stick, theta) -> dict:
+    """The pilot's channels of a stepped loop (:func:`flown_by`), on the record grid."""
+    excitation = np.asarray(excitation, dtype=float)
+    remnant = np.zeros_like(excitation) if remnant is None else np.asarray(remnant, float)
+    return {"excitation": excitation, "theta": np.asarray(theta, dtype=float),
+            "pilot_stick": np.asarray(stick, dtype=float) - excitation, "remnant": remnant}
 
 
 def _respond(loop, time_s, r, wg, remnant):

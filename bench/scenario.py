@@ -64,7 +64,7 @@ from bench.identify.reference import REFERENCE_PARAM
 from bench.inputs import INPUT_KINDS
 from bench.inputs import PARAMS as INPUT_PARAMS
 from bench.noise import SENSOR_PARAMS, Sensor, sensor_from_table, sensor_problems
-from bench.pilot import PILOT_PARAMS, Pilot, pilot_from_table, pilot_problems
+from bench.pilot import PILOT_PARAMS, STEPPED_KINDS, Pilot, pilot_from_table, pilot_problems
 from bench.turbulence import SEVERITIES
 
 __all__ = ["Scenario", "Case", "load", "loads", "unknown_key_message", "key_types",
@@ -651,14 +651,34 @@ def _non_default(sensor: dict) -> dict:
     return {k: v for k, v in values.items() if v != SENSOR_PARAMS[k].default}
 
 
+# the pitch-rate outputs a stepped pilot's crossover gain may be resolved on (bench.pilot)
+_JSBSIM_PITCH_RATES = ("velocities/q-rad_sec", "velocities/q-aero-rad_sec")
+
+
 def _pilot_case_problems(where, case: Case) -> list[str]:
-    """A pilot on a plant it cannot fly: the pilot is closed around tf plants, whose output is
-    pitch rate (``bench.pilot.closed_loop``); JSBSim and FMU simulations cannot step it yet."""
+    """A pilot on a plant it cannot fly. tf plants (output pitch rate) are closed exactly
+    (``bench.pilot.closed_loop``); JSBSim and Co-Simulation FMU plants step the pilot in their
+    own loop (``bench.pilot.flown_by``), perceiving the attitude, with the crossover gain
+    resolved on their pitch-rate output: one output, a pitch rate."""
     kind = case.plant.get("kind")
     if case.pilot is None or kind == "tf":
         return []
-    return [f"{where}: pilot.kind: a pilot in the loop needs a plant whose simulation can fly "
-            f"it on its attitude or pitch rate: only tf plants can yet, this plant is {kind!r}"]
+    if kind not in STEPPED_KINDS:
+        return [f"{where}: pilot.kind: a pilot in the loop needs a plant whose simulation can "
+                f"fly it (tf, {', '.join(STEPPED_KINDS)}); this plant is {kind!r}"]
+    outputs = case.plant.get("outputs")
+    if outputs is not None and len(outputs) > 1:
+        return [f"{where}: plant.outputs: a pilot in the loop flies a plant of one output "
+                f"(its pitch rate), got {len(outputs)}"]
+    if kind == "jsbsim":
+        prop = case.plant.get("output_property", "velocities/q-rad_sec")
+        if prop not in _JSBSIM_PITCH_RATES:
+            return [f"{where}: plant.output_property: a pilot in the loop needs the pitch rate "
+                    f"({' or '.join(_JSBSIM_PITCH_RATES)}), got {prop!r}"]
+    if kind == "fmu" and case.plant.get("fmi_type", "CoSimulation") != "CoSimulation":
+        return [f"{where}: plant.fmi_type: a pilot in the loop is stepped by the bench, which "
+                f"needs \"CoSimulation\", got {case.plant.get('fmi_type')!r}"]
+    return []
 
 
 def _digest(cases) -> str:

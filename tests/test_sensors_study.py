@@ -89,13 +89,16 @@ def test_bad_reference_and_matrix_keys():
     assert scenario.key_types("noise.skew_s") is float
 
 
-def test_pilot_on_a_jsbsim_plant_is_refused_with_one_line(capsys, tmp_path):
-    text = (ROOT / "scenarios" / "f16_3211.toml").read_text() + "\n[pilot]\nkind = \"attitude\"\n"
+def test_pilot_on_a_jsbsim_plant_without_pitch_rate_is_refused_with_one_line(capsys, tmp_path):
+    text = (ROOT / "scenarios" / "f16_3211.toml").read_text().replace(
+        'model = "../models/f16.toml"',
+        'model = "../models/f16.toml"\noutput_property = "aero/alpha-rad"')
+    text += "\n[pilot]\nkind = \"attitude\"\n"
     path = ROOT / "scenarios" / "f16_pilot.toml"
     with pytest.raises(ScenarioError) as info:
         scenario.loads(text, path)
     (line,) = str(info.value).splitlines()
-    assert line.startswith(f"{path}: pilot.kind: ") and "'jsbsim'" in line
+    assert line.startswith(f"{path}: plant.output_property: ") and "pitch rate" in line
     bad = tmp_path / "bad.toml"
     bad.write_text(BASE + '[noise]\nkind = "pink"\n')
     assert main(["validate", str(bad)]) == 2

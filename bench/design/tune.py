@@ -89,6 +89,7 @@ from bench.inputs import RULES_OF_THUMB, relative_peak_factor, rule_of_thumb_pul
 from bench.noise import noise_std as _noise_std
 from bench.record import Record
 from bench.report.labels import QUANTITIES
+from bench.rest import end_of_record
 from bench.score import fq
 from bench.score.level_uncertainty import level_probabilities
 from bench.score.n_alpha import flight_condition_doc
@@ -140,6 +141,7 @@ class Prediction:
     relative_peak_factor: float
     limit_fraction: float | None
     excursions: dict = field(default_factory=dict)   # LIMITS name -> peak excursion
+    rest_at_end: dict = field(default_factory=dict)  # bench.rest.end_of_record of the record
 
     def error(self, key) -> float:
         return math.hypot(self.bias[key], self.std[key])
@@ -149,7 +151,7 @@ class Prediction:
                 "estimate_noise_free": dict(zip(loes.PARAMS, map(float, self.theta),
                                                 strict=True)),
                 "noise_std": self.noise_std, "output_rms": self.output_rms,
-                "excursions": dict(self.excursions)}
+                "excursions": dict(self.excursions), "rest_at_end": dict(self.rest_at_end)}
 
 
 def _rms(x) -> float:
@@ -231,7 +233,9 @@ def predict(case, base_dir: Path, prep=None) -> Prediction:
                       relative_peak_factor=_active_rpf(clean.inputs),
                       limit_fraction=limit_fraction(clean.info),
                       excursions=excursions(clean, record.dt,
-                                            plants.kind(case.plant["kind"]).channels))
+                                            plants.kind(case.plant["kind"]).channels),
+                      rest_at_end=end_of_record(prep.time_s, clean.outputs,
+                                                settings.band_rad_s[0]))
 
 
 def _active_rpf(u) -> float:
@@ -762,6 +766,14 @@ def _conditions_line(doc: dict) -> str:
     return text
 
 
+def _rest_cell(rest) -> str:
+    """``y(T) / y'(T) x 1 s`` in % of the peak (``bench.rest``), ``*`` when not at rest."""
+    if not rest or rest.get("end_value_fraction") is None:
+        return "-"
+    return (f"{100 * rest['end_value_fraction']:.2g}/{100 * rest['end_slope_fraction_1s']:.2g}"
+            + ("" if rest.get("at_rest") else "*"))
+
+
 def format_table(doc: dict, rows: int = 15, markdown: bool = False) -> str:
     """The ranked candidates of a ``tune`` document as a fixed-width text (or Markdown) table.
 
@@ -769,7 +781,7 @@ def format_table(doc: dict, rows: int = 15, markdown: bool = False) -> str:
     limit that sets each candidate's amplitude."""
     keys = list(doc["candidates"][0]["params"]) if doc["candidates"] else []
     head = ["rank", *keys, "amplitude", "binding", "objective", "predicted", "bias", "var", "MC",
-            *(f"se {QUANTITIES[k].short}" for k in ERROR_KEYS), "feasible"]
+            *(f"se {QUANTITIES[k].short}" for k in ERROR_KEYS), "end % peak", "feasible"]
     lines = []
     for i, c in enumerate(doc["candidates"][:rows], 1):
         pred = c.get("predicted") or {}
@@ -781,6 +793,7 @@ def format_table(doc: dict, rows: int = 15, markdown: bool = False) -> str:
                       _fmt(c["objective_predicted"]), _fmt(split.get("bias")),
                       _fmt(split.get("variance")), _fmt(mc["objective"]) if mc else "-",
                       *(_fmt(std.get(k), ".5f") for k in ERROR_KEYS),
+                      _rest_cell(pred.get("rest_at_end")),
                       "yes" if c["feasible"] else "no: " + "; ".join(
                           c["violations"] or [c["error"] or ""])])
     if markdown:
@@ -800,7 +813,9 @@ def format_table(doc: dict, rows: int = 15, markdown: bool = False) -> str:
     if doc.get("conditions"):
         notes.append(f"conditions: {_conditions_line(doc)}")
     notes.append("bias + var = predicted relative error (each quantity's error split by "
-                 "bias^2 : std^2); binding: the limit that sets the amplitude")
+                 "bias^2 : std^2); binding: the limit that sets the amplitude; end % peak: "
+                 "the noise-free record's output / slope x 1 s at its end (bench/rest.py), * "
+                 "above 0.5 %: not at rest, frequency-domain fits see leakage")
     checked = sum(1 for c in doc["candidates"] if c.get("monte_carlo"))
     if checked and checked < len(doc["candidates"]):
         notes.append(f"ranks 1-{checked}: the {checked} best predicted feasible candidates, "

@@ -778,6 +778,102 @@ class FmuPlant:
             info=info,
         )
 
+    def fly(self, time_s: np.ndarray, excitation: np.ndarray, pilot, *, remnant=None,
+            turbulence: Turbulence | None = None) -> Simulation:
+        """The FMU flown by ``pilot`` (a resolved :class:`bench.pilot.Pilot`) holding attitude,
+        ``excitation`` added to its stick (``bench.pilot.flown_by``); Co-Simulation only.
+
+        The bench steps the FMU itself (``fmi2DoStep`` in steps of ``step_s``, in this
+        process): at each record instant the pilot perceives the attitude (the FMU's ``theta``
+        output when it has one, else its pitch-rate output integrated by the trapezoid rule
+        from rest) and its stick (pilot + ``remnant[k]`` + ``excitation[k]``) is held over the
+        next interval, as is the gust of ``turbulence`` on ``gust_input``. In turbulence the
+        pilot also flies the warm-up, with no excitation and no remnant.
+        """
+        from bench.pilot import DiscretePilot, stepped_channels
+
+        if self.fmi_type != "CoSimulation":
+            raise PlantError(f"{self.path}: plant.fmi_type: a pilot in the loop is stepped "
+                             "by the bench, which needs \"CoSimulation\"")
+        time_s = np.asarray(time_s, dtype=float)
+        excitation = np.asarray(excitation, dtype=float)
+        n = time_s.size
+        sample_s = float(time_s[1] - time_s[0])
+        if not _divides(self.step_s, sample_s):
+            raise PlantError(f"{self.path}: plant.step_s: {self.step_s} s must divide the sample "
+                             f"time {sample_s} s")
+        drive = self._gust_drive(time_s, None, turbulence, sample_s)
+        gust, warmup = (None, 0) if drive is None else drive
+        pad = np.zeros(warmup)
+        stepper = DiscretePilot(pilot, sample_s, np.concatenate([pad, excitation]),
+                                None if remnant is None else np.concatenate(
+                                    [pad, np.asarray(remnant, dtype=float)]))
+        vrs = {v.name: v.valueReference for v in self._md.modelVariables}
+        types = {v.name: v.type for v in self._md.modelVariables}
+        outputs = {v.name for v in self._md.modelVariables if v.causality == "output"}
+        record = list(self._record)
+        has_theta = "theta" in outputs
+        read = [vrs[name] for name in record] + ([vrs["theta"]] if has_theta else [])
+        u_vr = [vrs[self.input_name]]
+        g_vr = [vrs[self.gust_input]] if gust is not None else None
+        substeps = int(round(sample_s / self.step_s))
+        fmu = self._fmu.instance()
+        try:
+            if not self._fresh:
+                fmu.reset()
+            self._fresh = False
+            t = float(time_s[0]) - warmup * sample_s
+            fmu.setupExperiment(startTime=t)
+            for name, value in self.start_values.items():
+                if types.get(name) == "Real":
+                    fmu.setReal([vrs[name]], [float(value)])
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+            total = warmup + n
+            rows = np.empty((n, len(record)))
+            sticks, thetas = np.empty(n), np.empty(n)
+            theta = 0.0
+            q_index = record.index(self.output_name)
+            previous_q = None
+            for k in range(total):
+                values = fmu.getReal(read)
+                if has_theta:
+                    theta = float(values[-1])
+                elif previous_q is not None:
+                    theta += 0.5 * sample_s * (previous_q + float(values[q_index]))
+                previous_q = float(values[q_index])
+                u = stepper.step(theta)
+                if k >= warmup:
+                    rows[k - warmup] = values[:len(record)]
+                    sticks[k - warmup], thetas[k - warmup] = u, theta
+                if k == total - 1:
+                    break
+                fmu.setReal(u_vr, [float(u)])
+                if g_vr is not None:
+                    fmu.setReal(g_vr, [float(gust[k])])
+                for j in range(substeps):
+                    fmu.doStep(t + (k + j / substeps) * sample_s, self.step_s)
+            fmu.terminate()
+        except Exception as exc:  # FMICallException and the like: one line
+            self._fmu.discard_instance()
+            self._fresh = True
+            raise PlantError(f"{self.path}: piloted simulation of output {self.output_name!r} "
+                             f"failed: {(str(exc).splitlines() or [type(exc).__name__])[0]}"
+                             ) from None
+        if not np.isfinite(rows).all():
+            raise PlantError(f"{self.path}: the loop with the pilot diverged (non-finite "
+                             f"{self.output_name!r}): lower pilot.gain")
+        sampled = {name: rows[:, i].copy() for i, name in enumerate(record)}
+        info = {_LIMIT_OUTPUTS[m]: float(np.mean(sampled[m] > 0.5)) for m in self._limit_outputs}
+        channels = {name: sampled[name] for name in self.channels}
+        if gust is not None:
+            channels["gust_m_s"] = gust[warmup:]
+            info["turbulence_warmup_s"] = warmup * sample_s
+        channels.update(stepped_channels(pilot, excitation, remnant, sticks, thetas))
+        info["pilot_gain"] = float(pilot.gain)
+        return Simulation(time_s=time_s, inputs=sticks, outputs=sampled[self.output_name],
+                          channels=channels, info=info)
+
     def _gust_drive(self, time_s, gust_m_s, turbulence, sample_s):
         """(gust over warm-up + record, warm-up samples), or None without a gust."""
         slowest = None

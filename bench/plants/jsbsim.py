@@ -872,6 +872,82 @@ class JsbsimPlant:
             sim.info["turbulence_warmup_s"] = warmup / self._cfg.rate_hz
         return sim
 
+    def fly(self, time_s: np.ndarray, excitation: np.ndarray, pilot, *, remnant=None,
+            turbulence: Turbulence | None = None) -> Simulation:
+        """The aircraft flown by ``pilot`` (a resolved :class:`bench.pilot.Pilot`) holding the
+        trim attitude, ``excitation`` added to its stick (``bench.pilot.flown_by``).
+
+        At each record instant the pilot perceives ``attitude/theta-rad`` minus its trim value
+        (:class:`bench.pilot.DiscretePilot`); the stick it returns (bench units, pilot +
+        ``remnant[k]`` + ``excitation[k]``) is held over the next record interval like an
+        open-loop input. In turbulence the pilot also flies the warm-up, with no excitation and
+        no remnant. ``Simulation.inputs`` is the stick; ``channels`` add the pilot's
+        (``bench.pilot.stepped_channels``).
+        """
+        from bench.pilot import DiscretePilot, stepped_channels
+
+        time_s, excitation = self._check_grid(time_s, excitation)
+        n = excitation.size
+        with _quiet() as log:
+            fdm = self._reusable_model(log).trim(log)
+            self._retrim_check(fdm)
+            warmup = 0 if turbulence is None else self._apply_turbulence(fdm, turbulence)
+            if turbulence is None:
+                self._set_turbulence(fdm, None)
+            pad = np.zeros(warmup)
+            stepper = DiscretePilot(pilot, 1.0 / self._cfg.rate_hz,
+                                    np.concatenate([pad, excitation]),
+                                    None if remnant is None else np.concatenate(
+                                        [pad, np.asarray(remnant, dtype=float)]))
+            names, values, trim_row, stick, theta = self._run_piloted(fdm, stepper, warmup, n)
+        sim = self._package(time_s, stick, names, values, trim_row)
+        sim.channels.update(stepped_channels(pilot, excitation, remnant, stick, theta))
+        sim.info["pilot_gain"] = float(pilot.gain)
+        if warmup:
+            sim.info["turbulence_warmup_s"] = warmup / self._cfg.rate_hz
+        return sim
+
+    def _run_piloted(self, fdm, stepper, warmup: int, n: int):
+        """:meth:`_run_record` with the stick computed by ``stepper`` at each record instant;
+        also returns the stick and the perceived attitude of the record's samples."""
+        cfg = self._cfg
+        props = {"output": cfg.output_property, **_STANDARD_CHANNELS,
+                 "elevator": cfg.elevator_property, "command": cfg.input_property,
+                 **cfg.channels}
+        manager = fdm.get_property_manager()
+        getters = [manager.get_node(p).get_double_value for p in props.values()]
+        command = manager.get_node(cfg.input_property)
+        set_command = command.set_double_value
+        elevator = manager.get_node(cfg.elevator_property).get_double_value
+        attitude = manager.get_node(_STANDARD_CHANNELS["theta_rad"]).get_double_value
+        run, n_sub = fdm.run, cfg.steps_per_sample - 1
+        base, sign = command.get_double_value(), cfg.input_sign
+        theta_trim = attitude()
+        trim_row = np.array([g() for g in getters] + [elevator()])
+        total = warmup + n
+        rows, sticks, thetas = [], np.empty(n), np.empty(n)
+        before = elevator()
+        for k in range(total):
+            theta = attitude() - theta_trim
+            u = stepper.step(theta)
+            if k >= warmup:
+                rows.append([g() for g in getters] + [before])
+                sticks[k - warmup], thetas[k - warmup] = u, theta
+            if k == total - 1:
+                break
+            set_command(base + sign * u)
+            for _ in range(n_sub):
+                run()
+            before = elevator()
+            if not run():
+                raise PlantError(f"plant: JSBSim stopped at t = {(k + 1 - warmup) / cfg.rate_hz:g}"
+                                 " s with the pilot in the loop")
+        values = np.array(rows)
+        if not np.isfinite(values).all():
+            raise PlantError(f"plant: JSBSim diverged with the pilot in the loop (non-finite "
+                             f"{cfg.output_property}): lower pilot.gain")
+        return list(props), values, trim_row, sticks, thetas
+
     def _reusable_model(self, log) -> _Model:
         """This thread's FDM, loaded once (in its own temporary folder, removed with the plant).
 

@@ -12,6 +12,7 @@ from bench.errors import DataError
 from bench.record import MIN_SAMPLES, Record
 from bench.records import formats, windows
 from bench.records.channel import UNITS, unit_factor
+from bench.records.conventions import accel_to_nz, station_correction
 from bench.records.grid import MAX_STEP_RATIO, resample
 
 __all__ = ["read_record", "read_channels"]
@@ -34,9 +35,25 @@ def _output_unit(ch, given: str | None, path: Path, word: str) -> tuple[float, d
     factor, target = unit_factor(unit, where, UNITS)
     info = {"unit": unit, "unit_source": "given" if given is not None else "file",
             "converted_to": target, "factor": factor}
-    if given is not None and ch.unit is not None and ch.unit != given:
+    if given is not None and ch.unit is not None and ch.unit.strip() != given.strip():
+        file_factor = UNITS.get(ch.unit.strip())
+        if file_factor is None or file_factor != (factor, target):  # the same unit spelt twice
+            raise DataError(f"{path}: --output-unit {given}: {word} {ch.name!r} states its unit "
+                            f"as {ch.unit!r}; the file's unit is not overridden (drop "
+                            "--output-unit, or fix the file's units attribute)")
         info["file_unit"] = ch.unit
     return factor, info
+
+
+def _units_per_output(output_unit, n: int, path: Path) -> list:
+    """``--output-unit`` as one unit (or None) per output: a string is the first output's."""
+    if output_unit is None or isinstance(output_unit, str):
+        return [output_unit] + [None] * (n - 1)
+    units = list(output_unit)
+    if len(units) > n:
+        raise DataError(f"{path}: --output-unit: given {len(units)} times for {n} output(s); "
+                        "give at most one per --output, in their order")
+    return units + [None] * (n - len(units))
 
 
 def _check(record_values: dict, path: Path, word: str, names: dict) -> None:
@@ -69,8 +86,9 @@ def _window(window, path: Path) -> tuple[float, float] | str | None:
 
 def read_record(path, time: str | None = None, input: str | None = None,
                 output: str | None = None, *, rate_hz: float | None = None, window=None,
-                input_scale: float = 1.0, output_unit: str | None = None, hold: str = "none",
-                channels: dict[str, str] | None = None,
+                input_scale: float = 1.0, output_unit: str | list | None = None,
+                hold: str = "none", channels: dict[str, str] | None = None,
+                accel_axis: str = "nz", accel_station_m: float | None = None,
                 max_step_ratio: float = MAX_STEP_RATIO) -> list[Record]:
     """Identification records from a flight-record file of any supported format.
 
@@ -83,7 +101,7 @@ def read_record(path, time: str | None = None, input: str | None = None,
         Channel names (:mod:`bench.records.channel`): a column, variable, dataset path or ULog
         ``topic.field[i]``. ``time`` is optional for ULog (each topic has its own). ``output``
         may be a list: several outputs (a LOES form's, ``bench.forms``), ``Record.outputs`` of
-        shape ``(N, k)``; ``output_unit`` converts the first only, the others keep the file's.
+        shape ``(N, k)``.
     rate_hz : float, optional
         Rate of the uniform grid; default: the channels' own, or the lowest of input and output
         where they differ (:mod:`bench.records.grid`).
@@ -94,8 +112,18 @@ def read_record(path, time: str | None = None, input: str | None = None,
         Factor applied to the input (e.g. -1 for a stick whose positive sense is nose down).
     output_unit : str, optional
         Unit of the output samples (``deg/s``, ``deg``, ``m/s^2`` ...; keys of
-        :data:`bench.records.channel.UNITS`), converted to rad/s, rad or g; default the unit the
-        file states, else none (the samples are used as they are).
+        :data:`bench.records.channel.UNITS`), converted to rad/s, rad or g; a list gives one per
+        output (a string: the first output's); default the unit the file states, else none (the
+        samples are used as they are). A unit that disagrees with the one the file states is an
+        error, not an override.
+    accel_axis : "nz" or "az"
+        The convention of every accelerometer output (unit g) and of the ``nz`` channel
+        (:mod:`bench.records.conventions`): ``nz`` positive up, or body ``az`` positive down
+        (converted, ``nz = -az``).
+    accel_station_m : float, optional
+        The accelerometer's distance ahead of the centre of gravity (m): its outputs and the
+        ``nz`` channel are corrected to the c.g. with the pitch acceleration of the rate output
+        (:func:`bench.records.conventions.station_correction`); None: unknown, not corrected.
     hold : str
         ``Record.hold`` ("none": samples of continuous signals; "zoh": the input is held
         between its samples, and is put on the grid as held, :mod:`bench.records.grid`).
@@ -128,12 +156,33 @@ def read_record(path, time: str | None = None, input: str | None = None,
     specs = {"input": input, "output": output, **further, **(channels or {})}
     fmt, chans = read_channels(path, specs, time)
     word = formats.field_word(fmt)
-    factor, unit_info = _output_unit(chans["output"], output_unit, path, word)
+    output_roles = ["output", *further]
+    unit_infos = {}
+    for role, given in zip(output_roles, _units_per_output(output_unit, len(output_roles), path),
+                           strict=True):
+        factor, unit_infos[role] = _output_unit(chans[role], given, path, word)
+        values = chans[role].values * factor
+        if unit_infos[role].get("converted_to") == "g":  # an accelerometer: its declared axis
+            values = accel_to_nz(values, accel_axis)
+            unit_infos[role]["accel_axis"] = accel_axis
+        chans[role] = replace(chans[role], values=values)
     if not (math.isfinite(input_scale) and input_scale != 0):
         raise DataError(f"{path}: --input-scale: must be a finite non-zero number, got "
                         f"{input_scale!r}")
+    if accel_station_m is not None and not math.isfinite(accel_station_m):
+        raise DataError(f"{path}: --accel-station: must be a finite distance in m, got "
+                        f"{accel_station_m!r}")
+    if "nz" in (channels or {}):
+        chans["nz"] = replace(chans["nz"], values=accel_to_nz(chans["nz"].values, accel_axis))
     chans["input"] = replace(chans["input"], values=chans["input"].values * input_scale)
-    chans["output"] = replace(chans["output"], values=chans["output"].values * factor)
+    rate_role = next((r for r in output_roles if unit_infos[r].get("converted_to") == "rad/s"),
+                     None)
+    accel_roles = [r for r in output_roles if unit_infos[r].get("converted_to") == "g"]
+    if accel_station_m is not None and (rate_role is None or not (
+            accel_roles or "nz" in (channels or {}))):
+        raise DataError(f"{path}: --accel-station: corrects an accelerometer output (unit g) "
+                        "with the pitch acceleration, so it needs a pitch-rate output in rad/s "
+                        "or deg/s (--output-unit) and an acceleration output or --nz")
     window = _window(window, path)
     grid = resample(chans, path, word, rate_hz=rate_hz,
                     window=window if isinstance(window, tuple) else None,
@@ -152,10 +201,19 @@ def read_record(path, time: str | None = None, input: str | None = None,
                "rate_hz": grid.channel_rates_hz[role], "treatment": grid.notes[role]}
         for role, ch in chans.items()}
     chan_info["input"]["scale"] = float(input_scale)
-    chan_info["output"].update(unit_info)
+    for role in output_roles:
+        chan_info[role].update(unit_infos[role])
+    if "nz" in chan_info:
+        chan_info["nz"]["accel_axis"] = accel_axis
+    for role in [*accel_roles, *(["nz"] if "nz" in (channels or {}) else [])]:
+        chan_info[role]["station_m"] = accel_station_m  # None: unknown, not corrected
     records = []
     for k, (i0, i1) in enumerate(segments, start=1):
         part = {role: v[i0:i1] for role, v in grid.values.items()}
+        if accel_station_m is not None:
+            for role in [*accel_roles, *(["nz"] if "nz" in (channels or {}) else [])]:
+                part[role] = station_correction(part[role], part[rate_role],
+                                                1.0 / grid.rate_hz, accel_station_m)
         _check(part, path, word, specs)
         for role in further:
             _check({"input": part["input"], "output": part[role]}, path, word,

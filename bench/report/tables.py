@@ -137,15 +137,19 @@ def _summary_blocks(doc, title) -> list:
                      f"{t['cost']:.2f}",
                      *(_fmt(st[k], k) for k in STAT_KEYS), ratios,
                      _num(c.get("fit_cost_ratio_median"), ".2f"),
+                     _rest_text(c.get("rest_at_end")),
                      f"{1e3 * (c['seconds_per_run'] or 0):.1f}"])
     out = [Heading(1, title or doc["scenario"]), _conditions(doc),
            Table(["case", "runs (conv.)", "truth zeta / omega / tau ms / J",
                   *(QUANTITIES[k].label for k in STAT_KEYS), "error-bar ratio zeta/omega/tau",
-                  "J / truth J (median)", "ms/run"], rows),
+                  "J / truth J (median)", "end y / slope % peak", "ms/run"], rows),
            Paragraph("Error-bar ratio = Monte Carlo std / mean reported standard error (1 = "
                      "honest). J / truth J: the identified LOES's MIL-STD-1797A mismatch against "
                      "the plant's response over the truth's band, divided by the truth's own J "
-                     "(1 = as good a match as the best LOES)."),
+                     "(1 = as good a match as the best LOES). End y / slope: the clean record's "
+                     "output at its end and its slope x 1 s, in % of its peak (bench/rest.py); a "
+                     "* marks a record not at rest (above 0.5 %): frequency-domain fits see "
+                     "leakage from the missing tail."),
            *_errorbar_blocks(doc), *_severity_blocks(doc)]
     infos = [(case_name(c), c.get("plant_info") or {}) for c in doc["cases"]]
     infos = [(label, i) for label, i in infos if i]
@@ -160,6 +164,15 @@ def _summary_blocks(doc, title) -> list:
         out += [Paragraph("Plant diagnostics of the clean record (actuator limits, "
                           "excursions):"), Bullets(items)]
     return out
+
+
+def _rest_text(rest) -> str:
+    """The clean record's end against its peak (``bench.rest.end_of_record``), in %."""
+    if not rest or rest.get("end_value_fraction") is None:
+        return "n/a"
+    mark = "" if rest.get("at_rest") else " *"
+    return (f"{100 * rest['end_value_fraction']:.2g} / "
+            f"{100 * rest['end_slope_fraction_1s']:.2g}{mark}")
 
 
 ERROR_BAR_RANGE = (0.8, 1.25)  # issue 3: an honest error bar is within this of the scatter

@@ -36,8 +36,9 @@ from bench import identify as identifiers
 from bench.errors import BenchError
 from bench.identify import reference
 from bench.noise import Sensor, measure, measure_record, run_rng
-from bench.pilot import closed_loop
+from bench.pilot import STEPPED_KINDS, closed_loop, flown_by
 from bench.record import Record
+from bench.rest import end_of_record
 from bench.score.n_alpha import flight_condition_doc
 from bench.study.prepare import NO_CRLB_IN_TURBULENCE, Prepared, plant_for, prepare_all
 from bench.study.results import provenance
@@ -62,6 +63,11 @@ def _flown(prep: Prepared, rng: np.random.Generator):
         turbulence = Turbulence(case.turbulence["severity"], gust_seed)
         return plant_for(prep).simulate(prep.time_s, prep.clean.inputs, turbulence=turbulence)
     plant, gust = plant_for(prep), {}
+    if case.plant.get("kind") in STEPPED_KINDS:  # the plant's own loop steps the pilot
+        turbulence = None if gust_seed is None else Turbulence(case.turbulence["severity"],
+                                                               gust_seed)
+        return flown_by(plant, prep.pilot, prep.time_s, prep.clean.inputs, rng=rng.spawn(1)[0],
+                        turbulence=turbulence)
     if gust_seed is not None:
         fc = plant.flight_condition
         gust = {"gust_m_s": gust_history(case.turbulence["severity"], fc.altitude_m,
@@ -173,8 +179,10 @@ _WORKER: dict = {}
 
 
 def _lean(preps: dict) -> dict:
-    return {i: p if p.pilot is not None else dataclasses.replace(p, plant=None)
-            for i, p in preps.items()}
+    """Stepped plants (JSBSim, FMU) are rebuilt in each worker (``plant_for``): an FMU
+    instance does not travel, and a JSBSim FDM is loaded per process anyway."""
+    return {i: p if p.pilot is not None and p.case.plant.get("kind") not in STEPPED_KINDS
+            else dataclasses.replace(p, plant=None) for i, p in preps.items()}
 
 
 def _worker_init(preps, seed):
@@ -262,7 +270,9 @@ def _case_info(prep: Prepared) -> dict:
     info = {"truth_complex_ls": prep.truth_cls.to_dict(), "clean_info": prep.clean.info,
             "label": prep.case.label, "plant_kind": prep.case.plant.get("kind"),
             "crlb": prep.crlb, "crlb_band": prep.crlb_band,
-            "flight_condition": fc_doc}
+            "flight_condition": fc_doc,
+            "rest_at_end": end_of_record(prep.time_s, prep.clean.outputs,
+                                         prep.case.settings.band_rad_s[0])}
     if not prep.case.calm:
         info["crlb_note"] = NO_CRLB_IN_TURBULENCE
     return info

@@ -27,7 +27,7 @@ from bench.forms import DEFAULT_FORM
 from bench.identify.base import record_transforms, uniform_grid
 from bench.inputs import make_input
 from bench.noise import noise_std
-from bench.pilot import closed_loop, resolve_gain
+from bench.pilot import STEPPED_KINDS, closed_loop, flown_by, resolve_gain
 from bench.record import Record
 from bench.score.crlb import crlb_bands
 from bench.score.truth import (
@@ -138,9 +138,21 @@ def _pilot(case, plant, time_s, excitation):
     unstable loop is a ``PlantError`` here rather than in every run."""
     if case.pilot_model is None:
         return None
-    pilot = resolve_gain(case.pilot_model, plant.frequency_response)
-    closed_loop(plant, dataclasses.replace(pilot, remnant=0.0), time_s, excitation)
+    pilot = resolve_gain(case.pilot_model, _rate_response(plant))
+    calm = dataclasses.replace(pilot, remnant=0.0)
+    if case.plant.get("kind") in STEPPED_KINDS:
+        flown_by(plant, calm, time_s, excitation)
+    else:
+        closed_loop(plant, calm, time_s, excitation)
     return pilot
+
+
+def _rate_response(plant):
+    """The plant's pitch-rate response to the stick (its first output's)."""
+    def response(omega):
+        h = np.asarray(plant.frequency_response(omega))
+        return h if h.ndim == 1 else h[0]
+    return response
 
 
 def _named(sc, exc: BenchError) -> BenchError:

@@ -72,6 +72,7 @@ def result_document(store: Store) -> dict:
             "failures": sorted({r["reason"] for r in runs if not r["converged"]}),
             "fit_cost_ratio_median": _median_extra(runs, "fit_cost_ratio"),
             "plant_info": c["info"].get("clean_info", {}),
+            "rest_at_end": c["info"].get("rest_at_end"),
         })
     return {"schema_version": SCHEMA_VERSION, "scenario": meta.get("scenario"),
             "scenario_digest": meta.get("scenario_digest"), "seed": meta.get("seed"),
