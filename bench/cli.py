@@ -216,8 +216,8 @@ def _identify_one(args, settings, record, channels, report) -> dict:
         record, args.input_scale, args.accel_axis, args.accel_station, args.airspeed_column,
         units, band)
     doc["conventions"] = conventions_doc
-    if args.airspeed is None and airspeed_column is not None and args.category is not None:
-        args.airspeed = airspeed_column  # the verdict's V from the record's own column
+    # the verdict's V: --airspeed, else the record's own column (this window's mean)
+    airspeed = args.airspeed if args.airspeed is not None else airspeed_column
     if args.category is None and (args.n_alpha is not None or args.airspeed is not None
                                   or args.aircraft_class is not None):
         raise _UsageError("--n-alpha, --airspeed and --class are for the verdict: give "
@@ -240,17 +240,19 @@ def _identify_one(args, settings, record, channels, report) -> dict:
             source = (f"measured: least-squares slope of {args.nz!r} on {args.alpha!r} "
                       f"({args.alpha_unit}) over the record, a transient (not MIL-F-8785C "
                       "6.2's steady state at constant speed)")
-        elif n_alpha is None and args.airspeed is not None:
+        elif n_alpha is None and airspeed is not None:
             from bench.score.n_alpha import AIRSPEED_CAVEAT
 
-            source = f"airspeed: {AIRSPEED_CAVEAT}, V from --airspeed"
+            source = (f"airspeed: {AIRSPEED_CAVEAT}, V from "
+                      + ("--airspeed" if args.airspeed is not None
+                         else f"the mean of --airspeed-column {args.airspeed_column!r}"))
         v = _level_verdict(est_values["zeta"], est_values["omega_rad_s"], est_values["tau_s"],
-                           est_values["inv_t_theta2_rad_s"], n_alpha, args.airspeed,
+                           est_values["inv_t_theta2_rad_s"], n_alpha, airspeed,
                            args.category, f"{args.data}: the identified LOES's",
                            aircraft_class=args.aircraft_class)
         doc["verdict"] = v.to_dict()
         doc["n_alpha_source"] = source
-        _add_level_uncertainty(doc, est.theta, est.cov, v, args.airspeed)
+        _add_level_uncertainty(doc, est.theta, est.cov, v, airspeed)
     from bench.report.flight import assess, usable
 
     if form == forms.DEFAULT_FORM:

@@ -94,7 +94,8 @@ def _case_text(extra: str) -> str:
 
 
 @pytest.mark.slow
-def test_stepped_pilot_runs_are_identical_serial_and_on_two_workers(tmp_path, cache_dir):
+def test_stepped_pilot_runs_are_identical_serial_on_two_workers_and_on_dask(tmp_path,
+                                                                           cache_dir):
     text = _case_text('\n[pilot]\nkind = "attitude"\n\n[turbulence]\nseverity = "moderate"\n')
     text = text.replace("duration_s = 30.0", "duration_s = 8.0").replace(
         'method = "czt-eem-oem"', 'method = "czt-eem-oem"\nreference = "excitation"')
@@ -103,15 +104,20 @@ def test_stepped_pilot_runs_are_identical_serial_and_on_two_workers(tmp_path, ca
     path.write_text(text.replace('"../models/f16.toml"', f'"{ROOT / "models" / "f16.toml"}"'))
     sc = scenario.load(path)
     preps = {c.index: prepare(c, sc.base_dir) for c in sc.cases}
-    serial = [harness.run_one(preps[0], sc.seed, k) for k in range(2)]
-    from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(max_workers=2, initializer=harness._worker_init,
-                             initargs=(harness._lean(preps), sc.seed)) as pool:
-        parallel = list(pool.map(harness._worker_chunk, [0, 0], [[0], [1]]))
-    for a, (b,) in zip(serial, parallel, strict=True):
-        assert a["estimate"] == b["estimate"] and a["std_error"] == b["std_error"]
-    assert serial[0]["estimate"] != serial[1]["estimate"]  # each run its own gusts, remnant
+    def runs(name, **how):
+        store = harness.open_store(sc, tmp_path / name, resume=False, fresh=True)
+        with store:
+            harness.run_study(sc, 2, store, preps=preps, **how)
+            return {r["run_index"]: (r["estimate"], r["std_error"]) for r in store.runs(0)}
+
+    serial = runs("serial")
+    assert serial[0] != serial[1]  # each run its own gusts and remnant
+    assert runs("workers", workers=2) == serial
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        assert runs("dask", dask_address=cluster.scheduler_address) == serial
 
 
 @pytest.mark.parametrize("edit, rule", [
