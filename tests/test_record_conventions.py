@@ -116,7 +116,8 @@ def test_bad_accel_axis_is_refused_by_its_choices(capsys, tmp_path):
         main(["identify", str(tmp_path / "x.csv"), "--input", "u", "--output", "y",
               "--accel-axis", "down"])
     assert info.value.code == 2
-    assert "--accel-axis" in capsys.readouterr().err
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--accel-axis: invalid choice: 'down'" in err[0]
 
 
 def test_an_hdf5_units_attribute_is_not_overridden(tmp_path, capsys):
