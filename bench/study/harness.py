@@ -52,9 +52,10 @@ __all__ = ["run_one", "run_study", "open_store", "check_scheduler", "default_wor
 def _flown(prep: Prepared, rng: np.random.Generator):
     """The run's noise-free record: the prepared one when calm and open loop; else the plant
     flown through the run's own gust realisation and/or by the pilot with the scenario's input
-    as the excitation. The gust seed is the first child of the run's ``SeedSequence`` and the
-    pilot's remnant the next (``Generator.spawn``), so the sensors' draws stay a calm
-    open-loop run's."""
+    as the excitation (tf plants closed exactly, ``bench.pilot.closed_loop``; JSBSim and FMU
+    plants step the pilot in their own loop in their own turbulence, ``bench.pilot.flown_by``).
+    The gust seed is the first child of the run's ``SeedSequence`` and the pilot's remnant the
+    next (``Generator.spawn``), so the sensors' draws stay a calm open-loop run's."""
     case = prep.case
     if case.calm and prep.pilot is None:
         return prep.clean

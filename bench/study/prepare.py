@@ -135,7 +135,8 @@ def prepare(case: scenario_mod.Case, base_dir: Path) -> Prepared:
 
 def _pilot(case, plant, time_s, excitation):
     """The case's pilot with its gain resolved, its loop flown once without remnant so that an
-    unstable loop is a ``PlantError`` here rather than in every run."""
+    unstable loop is a ``PlantError`` here rather than in every run (a JSBSim or FMU loop is
+    refused when it diverges to non-finite values within the record)."""
     if case.pilot_model is None:
         return None
     pilot = resolve_gain(case.pilot_model, _rate_response(plant))
