@@ -197,6 +197,12 @@ def test_tune_document_outputs_and_constraints(tmp_path):
     assert tuned.cases[0].record["duration_s"] == 20.0
     table = design.format_table(doc)
     assert "rank" in table.splitlines()[1] and "no: peak input" in table
+    # how far each candidate's record is from rest at its end (bench/rest.py, issue 23), in the
+    # document and in the table
+    rest = [c["predicted"]["rest_at_end"] for c in cands if c.get("predicted")]
+    assert rest and all(r["end_value_fraction"] >= 0 and r["at_rest"] in (True, False)
+                        for r in rest)
+    assert "end % peak" in table.splitlines()[1]
 
 
 def test_limit_fraction_constraint(tmp_path, monkeypatch):
