@@ -173,9 +173,13 @@ def _identify_records(args):
     elif window == ["auto"]:
         window = "auto"
     output = args.output[0] if len(args.output) == 1 else args.output
+    extra = dict(channels or {})
+    if args.airspeed_column is not None:
+        extra["airspeed"] = args.airspeed_column
     records = read_record(args.data, args.time, args.input, output, rate_hz=args.rate,
                           window=window, input_scale=args.input_scale,
-                          output_unit=args.output_unit, hold=args.hold, channels=channels)
+                          output_unit=args.output_unit, hold=args.hold, channels=extra or None,
+                          accel_axis=args.accel_axis, accel_station_m=args.accel_station)
     return [remove_offsets(r, args.remove_offset) for r in records], channels
 
 
@@ -203,6 +207,10 @@ def _identify_one(args, settings, record, channels, report) -> dict:
     if form != forms.DEFAULT_FORM and (args.category is not None or report):
         raise _UsageError(f"--form {form}: --category and --report judge and plot the form "
                           "'q' only")
+    from bench.records import conventions
+
+    units = conventions.form_units(record.provenance, forms.get(form).outputs, args.output,
+                                   args.data)
     est, decision = _identified(args, settings, record)
     doc = {**est.to_dict(), **_decision_doc(est, decision)}
     doc["data"] = {"file": str(args.data), "samples": len(record.time_s),
@@ -214,6 +222,12 @@ def _identify_one(args, settings, record, channels, report) -> dict:
                                else args.output},
                    "source": record.provenance}
     est_values = doc["estimate"]
+    conventions_doc, airspeed_column = conventions.describe(
+        record, args.input_scale, args.accel_axis, args.accel_station, args.airspeed_column,
+        units, band)
+    doc["conventions"] = conventions_doc
+    # the verdict's V: --airspeed, else the record's own column (this window's mean)
+    airspeed = args.airspeed if args.airspeed is not None else airspeed_column
     if args.category is None and (args.n_alpha is not None or args.airspeed is not None
                                   or args.aircraft_class is not None or args.boundaries):
         raise _UsageError("--n-alpha, --airspeed, --class and --boundaries are for the "
@@ -232,23 +246,25 @@ def _identify_one(args, settings, record, channels, report) -> dict:
                 raise DataError(f"{args.data}: columns {args.nz!r} on {args.alpha!r}: no "
                                 "positive slope, so no n/alpha from the record")
             n_alpha, source = measured.value, measured.detail
-        elif n_alpha is None and args.airspeed is not None:
+        elif n_alpha is None and airspeed is not None:
             from bench.score.n_alpha import AIRSPEED_CAVEAT
 
-            source = f"airspeed: {AIRSPEED_CAVEAT}, V from --airspeed"
+            source = (f"airspeed: {AIRSPEED_CAVEAT}, V from "
+                      + ("--airspeed" if args.airspeed is not None
+                         else f"the mean of --airspeed-column {args.airspeed_column!r}"))
         from bench.score import compose
 
         pitch = compose.loes_pitch_criteria(est_values["zeta"], est_values["omega_rad_s"],
                                             est_values["tau_s"],
                                             est_values["inv_t_theta2_rad_s"], args.category)
         v = _level_verdict(est_values["zeta"], est_values["omega_rad_s"], est_values["tau_s"],
-                           est_values["inv_t_theta2_rad_s"], n_alpha, args.airspeed,
+                           est_values["inv_t_theta2_rad_s"], n_alpha, airspeed,
                            args.category, f"{args.data}: the identified LOES's",
                            aircraft_class=args.aircraft_class, extra_criteria=_boundaries(args),
                            extra_inputs=compose.bandwidth_inputs(pitch))
         doc["verdict"] = v.to_dict()
         doc["n_alpha_source"] = source
-        _add_level_uncertainty(doc, est.theta, est.cov, v, args.airspeed)
+        _add_level_uncertainty(doc, est.theta, est.cov, v, airspeed)
     from bench.report.flight import assess, usable
 
     refused = None if decision.accepted else str(decision)
@@ -258,6 +274,18 @@ def _identify_one(args, settings, record, channels, report) -> dict:
     else:  # the flight report's fit and plots are the q form's
         doc["failed"] = refused
     doc["warnings"] = _identify_warnings(doc, settings)
+    from bench.rest import end_of_record, rest_warning  # issue 23: leakage of a record not at rest
+
+    doc["rest_at_end"] = end_of_record(record.time_s, record.outputs, band[0], args.output)
+    if rest_warning(doc["rest_at_end"], band[0]):
+        doc["warnings"].append(rest_warning(doc["rest_at_end"], band[0]))
+    doc["warnings"] += conventions.warnings(conventions_doc)
+    from bench.score.record_ties import n_alpha_ties
+
+    alpha = (None if "alpha" not in record.channels else record.channels["alpha"]
+             * (math.pi / 180 if args.alpha_unit == "deg" else 1.0))
+    doc["n_alpha_ties"] = n_alpha_ties(doc, units[:2] == ["rad/s", "g"], airspeed_column,
+                                       args.airspeed_column, record.channels.get("nz"), alpha)
     if report:
         from bench.report.flight import write_identify_report
 
@@ -1041,9 +1069,19 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
                         "of input and output)")
     i.add_argument("--input-scale", type=float, default=1.0, metavar="K",
                    help="factor on the input (e.g. -1 for a stick positive nose down)")
-    i.add_argument("--output-unit", metavar="UNIT",
-                   help="unit of the output samples, converted: deg/s, deg, m/s^2, ... "
-                        "(default: the unit the file states)")
+    i.add_argument("--output-unit", metavar="UNIT", action="append",
+                   help="unit of the output samples, converted: deg/s, deg, g, m/s^2, ... "
+                        "(default: the unit the file states; an error when it disagrees); "
+                        "repeat it for several --output, in their order")
+    i.add_argument("--accel-axis", choices=("nz", "az"), default="nz",
+                   help="convention of accelerometer outputs (unit g) and --nz: nz, load "
+                        "factor positive up (default); az, body z positive down (nz = -az)")
+    i.add_argument("--accel-station", type=float, metavar="M",
+                   help="accelerometer's distance ahead of the c.g. (m): corrected to the c.g. "
+                        "with the pitch acceleration (default: unknown, not corrected)")
+    i.add_argument("--airspeed-column", metavar="COL",
+                   help="true airspeed column (m/s): its mean is V for the n/alpha ties "
+                        "(V/g x 1/T_theta2) and the verdict's --airspeed")
     i.add_argument("--method", default=_default_method(), choices=_methods(),
                    help="identifier (loes-bench list shows each with its settings)")
     i.add_argument("--hold", default="none", choices=_record_choices("HOLDS"),

@@ -179,11 +179,12 @@ def _summary_table(form, cases) -> Table:
                      *(_cell(st[k], k) for k in keys), _ratios(st, head, "error_bar_ratio"),
                      _ratios(st, head, "error_bar_ratio_robust"), _coverages(st, head),
                      _num(c.get("fit_cost_ratio_median"), ".2f"),
+                     _rest_text(c.get("rest_at_end")),
                      f"{1e3 * (c['seconds_per_run'] or 0):.1f}"])
     return Table(["case", "runs (conv.)", f"truth {' / '.join(_shown(k) for k in head)} / J",
                   *(QUANTITIES[k].label for k in keys), f"error-bar ratio {shorts}",
                   f"robust ratio {shorts}", f"coverage % {shorts}", "J / truth J (median)",
-                  "ms/run"], rows)
+                  "end y / slope % peak", "ms/run"], rows)
 
 
 def _summary_blocks(doc, title) -> list:
@@ -204,7 +205,10 @@ def _summary_blocks(doc, title) -> list:
                      "runs form several clusters shows the cluster sizes instead of a mean "
                      "(bench/score/stats.py). J / truth J: the identified LOES's MIL-STD-1797A "
                      "mismatch against the plant's response over the truth's band, divided by "
-                     "the truth's own J (1 = as good a match as the best LOES)."),
+                     "the truth's own J (1 = as good a match as the best LOES). End y / slope: the "
+                     "clean record's output at its end and its slope x 1 s, in % of its peak "
+                     "(bench/rest.py); a * marks a record not at rest (above 0.5 %): "
+                     "frequency-domain fits see leakage from the missing tail."),
            *_errorbar_blocks(doc), *_severity_blocks(doc)]
     infos = [(case_name(c), c.get("plant_info") or {}) for c in doc["cases"]]
     infos = [(label, i) for label, i in infos if i]
@@ -219,6 +223,15 @@ def _summary_blocks(doc, title) -> list:
         out += [Paragraph("Plant diagnostics of the clean record (actuator limits, "
                           "excursions):"), Bullets(items)]
     return out
+
+
+def _rest_text(rest) -> str:
+    """The clean record's end against its peak (``bench.rest.end_of_record``), in %."""
+    if not rest or rest.get("end_value_fraction") is None:
+        return "n/a"
+    mark = "" if rest.get("at_rest") else " *"
+    return (f"{100 * rest['end_value_fraction']:.2g} / "
+            f"{100 * rest['end_slope_fraction_1s']:.2g}{mark}")
 
 
 ERROR_BAR_RANGE = (0.8, 1.25)  # issue 3: an honest error bar is within this of the scatter

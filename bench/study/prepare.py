@@ -26,7 +26,7 @@ from bench.errors import BenchError, PlantError
 from bench.identify.base import record_transforms, uniform_grid
 from bench.inputs import make_input
 from bench.noise import noise_std
-from bench.pilot import closed_loop, resolve_gain
+from bench.pilot import STEPPED_KINDS, closed_loop, flown_by, resolve_gain
 from bench.record import Record
 from bench.score.bandwidth import plant_grid
 from bench.score.crlb import crlb_bands
@@ -134,12 +134,25 @@ def prepare(case: scenario_mod.Case, base_dir: Path) -> Prepared:
 
 def _pilot(case, plant, time_s, excitation):
     """The case's pilot with its gain resolved, its loop flown once without remnant so that an
-    unstable loop is a ``PlantError`` here rather than in every run."""
+    unstable loop is a ``PlantError`` here rather than in every run (a JSBSim or FMU loop is
+    refused when it diverges to non-finite values within the record)."""
     if case.pilot_model is None:
         return None
-    pilot = resolve_gain(case.pilot_model, plant.frequency_response)
-    closed_loop(plant, dataclasses.replace(pilot, remnant=0.0), time_s, excitation)
+    pilot = resolve_gain(case.pilot_model, _rate_response(plant))
+    calm = dataclasses.replace(pilot, remnant=0.0)
+    if case.plant.get("kind") in STEPPED_KINDS:
+        flown_by(plant, calm, time_s, excitation)
+    else:
+        closed_loop(plant, calm, time_s, excitation)
     return pilot
+
+
+def _rate_response(plant):
+    """The plant's pitch-rate response to the stick (its first output's)."""
+    def response(omega):
+        h = np.asarray(plant.frequency_response(omega))
+        return h if h.ndim == 1 else h[0]
+    return response
 
 
 def _named(sc, exc: BenchError) -> BenchError:
