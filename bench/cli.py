@@ -301,7 +301,7 @@ def _identify_warnings(doc, settings) -> list[str]:
     if not doc["converged"]:
         out.append(f"not converged: {doc['reason']}")
     if doc.get("form", "q") != "q":
-        return out
+        return out + _form_delay_warnings(doc, settings)
     theta = [doc["estimate"].get(k) for k in loes.PARAMS]
     if None not in theta and not loes.is_stable(theta):
         out.append(f"unstable LOES: {loes.UNSTABLE_REASON}")
@@ -312,6 +312,20 @@ def _identify_warnings(doc, settings) -> list[str]:
     v = doc.get("verdict")
     if v:
         out += _interval_warnings(doc, v)
+    return out
+
+
+def _form_delay_warnings(doc, settings) -> list[str]:
+    """A form's delay on its bound [0, tau_max] (the q form's: :func:`_identify_warnings`)."""
+    from bench import forms
+
+    out = []
+    for name in forms.get(doc["form"]).delays:
+        tau = doc["estimate"].get(name)
+        if tau is not None and tau in (0.0, settings.tau_max_s):
+            out.append(f"{name} {tau:g} s is on its bound [0, {settings.tau_max_s:g}] "
+                       "(--tau-max): the data may want a delay outside it; its standard error "
+                       "means little")
     return out
 
 
@@ -346,11 +360,20 @@ def _interval_warnings(doc, v) -> list[str]:
 
 
 def _print_estimate(doc):
-    from bench.report.flight import objective_text, other_std_error, std_error_text
+    from bench.report.flight import (
+        level_lines,
+        objective_text,
+        other_std_error,
+        provenance_lines,
+        std_error_text,
+    )
 
     est, se = doc["estimate"], doc["std_error"]
     other = other_std_error(doc)
     state = "converged" if doc["converged"] else "NOT converged"
+    print("record:")
+    for line in provenance_lines(doc):
+        print(f"  {line}")
     print(f"method {doc['method']}, band {doc['band_rad_s'][0]:g}-{doc['band_rad_s'][1]:g} "
           f"rad/s: {state} ({doc['reason']}), {doc['iterations']} iterations")
     print(f"  {std_error_text(doc).replace('`', '')}")
@@ -368,6 +391,9 @@ def _print_estimate(doc):
               + (f"; time-domain fit {time_fit:.1f} %" if time_fit is not None else ""))
     elif fit.get("skipped"):
         print(f"fit quality: none ({fit['skipped']})")
+    elif doc.get("form", "q") != "q":
+        print(f"fit quality: none for the form {doc['form']} (the time-domain fit, the J "
+              "against the record's response and --report are the q form's)")
     if doc.get("form", "q") == "q":
         print(f"  {objective_text(doc).replace('`', '')}")
     else:
@@ -381,6 +407,8 @@ def _print_estimate(doc):
             print(f"  CAP {v['cap']:.4g} 1/(g s^2) with n/alpha "
                   f"{v['inputs']['n_alpha_g_per_rad']:.4g} g/rad ({doc.get('n_alpha_source')}); "
                   f"{_cap_limits_text(v['category'])}")
+        for line in level_lines(v):
+            print(f"  {line}")
     _print_pitch_criteria(doc.get("pitch_criteria"), record=True)
     for w in doc.get("warnings", []):
         print(f"warning: {w}")
@@ -606,10 +634,11 @@ MAX_PLAUSIBLE_TAU_S = 2.0
 
 def _add_level_uncertainty(doc, theta, cov, v, airspeed) -> None:
     """Level probabilities of the verdict ``v`` around ``theta`` with ``cov``
-    (:mod:`bench.score.level_uncertainty`): into ``doc["verdict"]``, and its lines on stderr."""
+    (:mod:`bench.score.level_uncertainty`): into ``doc["verdict"]`` (printed by
+    :func:`_print_estimate`)."""
     import numpy as np
 
-    from bench.score.level_uncertainty import format_lines, level_probabilities
+    from bench.score.level_uncertainty import level_probabilities
 
     theta, cov = np.asarray(theta, dtype=float), np.asarray(cov, dtype=float)
     if theta.shape[0] < 5 or cov.shape[0] < 5 or not np.all(np.isfinite(cov[:5, :5])):
@@ -621,8 +650,6 @@ def _add_level_uncertainty(doc, theta, cov, v, airspeed) -> None:
     result = level_probabilities(theta[:5], cov[:5, :5], fc)
     result["covariance_theta"] = cov[:5, :5].tolist()
     doc["verdict"]["level_uncertainty"] = result
-    for line in format_lines(result):
-        _log(f"identify: {line}")
 
 
 # verdict options of one axis only (``--axis``): given on the other axis they are a usage error

@@ -210,18 +210,18 @@ def test_no_reference_to_files_outside_the_repository(capsys):
 
 
 def _readme_commands() -> dict[str, str]:
-    """``loes-bench CMD ...`` synopsis of each command in the README's command list (a line and
-    its indented continuation lines)."""
-    text = (ROOT / "README.md").read_text()
-    block = text.split("## What the bench does, command by command", 1)[1].split("\n\n", 2)[1]
+    """``loes-bench CMD ...`` synopsis of each command in the command reference
+    (``docs/commands.md``: a line and its indented continuation lines)."""
+    text = (ROOT / "docs" / "commands.md").read_text()
+    block = text.split("## Commands", 1)[1].split("```text\n", 1)[1].split("```", 1)[0]
     out: dict[str, str] = {}
     current = None
     for line in block.splitlines():
-        m = re.match(r"\s{4}loes-bench (\w+)(.*)", line)
+        m = re.match(r"loes-bench (\w+)(.*)", line)
         if m:
             current = m.group(1)
             out[current] = m.group(2)
-        elif current and line.startswith("      "):
+        elif current and line.startswith("  "):
             out[current] += " " + line.strip()
     return out
 
@@ -244,8 +244,8 @@ def test_readme_command_list_agrees_with_help():
 def test_readme_identify_example_runs_on_the_shipped_record(capsys, monkeypatch, tmp_path):
     import shlex
 
-    line = next(ln.strip() for ln in (ROOT / "README.md").read_text().splitlines()
-                if ln.strip().startswith("loes-bench identify examples/"))
+    line = next(ln.strip()[2:] for ln in (ROOT / "README.md").read_text().splitlines()
+                if ln.strip().startswith("$ loes-bench identify examples/"))
     monkeypatch.chdir(ROOT)
     assert main(shlex.split(line)[1:]) == 0
     out = capsys.readouterr().out
@@ -443,74 +443,4 @@ def test_export_csv_has_the_case_params_when_not_varied(no_fc_study, capsys):
     assert {r["identify.method"] for r in rows} == {"czt-eem-oem"}
 
 
-# --- done when: the README's commands leave a fresh clone's `git status` clean -----------------
-def _readme_line(prefix: str) -> list[str]:
-    """The README's example command starting with ``prefix`` (backslash continuations joined),
-    as arguments after ``loes-bench``."""
-    import shlex
-
-    lines = (ROOT / "README.md").read_text().splitlines()
-    i = next(i for i, ln in enumerate(lines) if ln.strip().startswith(prefix))
-    text = lines[i].strip()
-    while text.endswith("\\"):
-        i += 1
-        text = text[:-1] + " " + lines[i].strip()
-    return shlex.split(text)[1:]
-
-
-def _fresh_clone(dest: Path) -> Path:
-    """The working tree's tracked files (as they are now) committed into a new repository."""
-    import shutil
-    import subprocess
-
-    files = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True,
-                           check=True).stdout.decode().split("\0")
-    for name in filter(None, files):
-        src = ROOT / name
-        if src.is_file():
-            (dest / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(src, dest / name)
-    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-c", "commit.gpgsign=false"]
-    for cmd in (["init", "-q"], ["add", "-A"], ["commit", "-q", "-m", "clone"]):
-        subprocess.run([*git, *cmd], cwd=dest, check=True, capture_output=True)
-    return dest
-
-
-@pytest.mark.slow
-def test_readme_commands_leave_a_fresh_clone_clean(tmp_path):
-    # every cheap README command but the documented regeneration of reports/ (bootstrap table2,
-    # perf, run --out reports/..., bench.design.input_study); --seeds / --mc-seeds shortened
-    # where the README says a user may choose them
-    import subprocess
-    import sys
-
-    clone = _fresh_clone(tmp_path / "clone")
-    study = "results/f14-3211"
-    commands = [
-        ["list"],
-        ["validate", "scenarios/f14_3211.toml", "scenarios/table2.toml"],
-        ["truth", "scenarios/f14_3211.toml"],
-        ["verdict", "--zeta", "0.6", "--omega", "1.0", "--tau", "0.06", "--n-alpha", "5",
-         "--category", "A"],
-        _readme_line("loes-bench identify examples/"),
-        ["run", "scenarios/f14_3211.toml", "--seeds", "2", "--workers", "1"],
-        ["report", study],
-        ["export", study],
-        ["export", study, "--to", f"{study}/runs.json"],
-        ["compare", study],
-        ["check", study, "--baseline", "tests/baselines/f14_3211.json", "--allow-fewer-seeds"],
-        [*_readme_line("loes-bench tune scenarios/"), "--mc-seeds", "2", "--top", "1"],
-    ]
-    env = {k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"}
-    where = subprocess.run([sys.executable, "-c", "import bench; print(bench.__file__)"],
-                           cwd=clone, capture_output=True, text=True, env=env).stdout
-    assert Path(where.strip()).is_relative_to(clone)  # the clone's code runs, not ROOT's
-    for args in [*commands, None]:
-        cmd = ([sys.executable, "-m", "bench.tools.make_example"] if args is None
-               else [sys.executable, "-m", "bench", *args])
-        done = subprocess.run(cmd, cwd=clone, capture_output=True, text=True, env=env)
-        assert done.returncode in (0, 1), (cmd, done.stderr[-2000:])
-        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"],
-                                cwd=clone, capture_output=True, text=True, check=True).stdout
-        assert status == "", (cmd, status)
-    assert (clone / study / "summary.md").exists()  # the outputs went to the ignored folder
+# the README's and the documentation's commands in a fresh clone: tests/test_docs.py

@@ -45,12 +45,25 @@ from bench.identify.czt_eem_oem import end_columns
 from bench.jsonio import dumps, write_text_atomic
 from bench.plants.tf import TfPlant
 from bench.record import Record
+from bench.report.blocks import (
+    Block,
+    Bullets,
+    Heading,
+    Image,
+    Paragraph,
+    Table,
+    code,
+    spans,
+    strong,
+    to_markdown,
+)
 from bench.report.labels import QUANTITIES, bandwidth_text, dropback_text
 from bench.report.plotting import pyplot, save_figure
-from bench.score.fq import mismatch
+from bench.score.fq import LEVELS, mismatch
 
 __all__ = ["loes_output", "fit_quality", "usable", "assess", "objective_text", "std_error_text",
-           "other_std_error", "write_identify_report", "pitch_criteria_lines",
+           "other_std_error", "write_identify_report", "pitch_criteria_lines", "report_blocks",
+           "provenance_lines", "level_lines", "level_probabilities_table", "LEVEL_4",
            "POOR_EXCITATION_RATIO", "J_POINTS"]
 
 # Input spectrum more than this factor below its in-band peak: "poorly excited" (26 dB)
@@ -107,6 +120,8 @@ def std_error_text(doc: dict) -> str:
     kind = doc.get("covariance")
     if kind is None:
         return "standard errors as the identifier reports them (its module docstring says how)"
+    if not other_std_error(doc):
+        return f"standard errors: {kind} (the identifier's `covariance` setting)"
     other = "white-noise" if kind.startswith("coloured") else "coloured-noise"
     return (f"standard errors: {kind} (the identifier's `covariance` setting); the {other} "
             "figure beside")
@@ -180,7 +195,7 @@ def _source_lines(source: dict) -> list[str]:
     """Where the samples came from (``Record.provenance``): format, channels, rates, window."""
     if not source:
         return []
-    lines = [f"- Source: {source['format']} file; grid {source['rate_hz']:.6g} samples/s "
+    lines = [f"Source: {source['format']} file; grid {source['rate_hz']:.6g} samples/s "
              f"({source['rate_rule']})."]
     for role, ch in source["channels"].items():
         extra = ""
@@ -189,53 +204,88 @@ def _source_lines(source: dict) -> list[str]:
         if ch.get("unit"):
             extra += (f"; unit {ch['unit']} ({ch['unit_source']}) converted to "
                       f"{ch['converted_to']}")
-        lines.append(f"- {role.capitalize()} `{ch['name']}` (time `{ch['time']}`): "
+        lines.append(f"{role.capitalize()} {ch['name']!r} (time {ch['time']!r}): "
                      f"{ch['samples']} samples at {ch['rate_hz']:.6g} samples/s, "
                      f"{ch['treatment']}{extra}.")
     w = source["window"]
-    lines.append(f"- Window: {w['t0_s']:.6g} to {w['t1_s']:.6g} s of the file's clock "
+    lines.append(f"Window: {w['t0_s']:.6g} to {w['t1_s']:.6g} s of the file's clock "
                  f"({w['rule']}; segment {w['segment']} of {w['segments']}).")
     return lines
 
 
-def _markdown(doc: dict) -> str:
+def provenance_lines(doc: dict) -> list[str]:
+    """The record's provenance in words, one line each: the file, its columns and samples, where
+    every channel came from and how it was treated (``doc["data"]``, the JSON's ``data``), for
+    the console, ``identify.md`` and ``identify.html`` alike."""
+    data = doc["data"]
+    cols = data["columns"]
+    output = cols["output"] if isinstance(cols["output"], str) else ", ".join(cols["output"])
+    return [f"File {data['file']}: time {cols['time'] or 'each channel its own'!r}, input "
+            f"{cols['input']!r}, output {output!r}; {data['samples']} samples at "
+            f"{data['rate_hz']:.6g} samples/s, {data['duration_s']:.6g} s.",
+            *_source_lines(data.get("source") or {}),
+            f"Input hold: {data['hold']}; offsets removed: {data['remove_offset']}"
+            + ("; the record does not start or end at rest: the identifier modelled its end "
+               "transients (end terms)." if doc.get("end_terms") else ".")]
+
+
+LEVEL_4 = ("Level 4 is worse than Level 3: outside every Level's boundary of the criterion "
+           "(MIL-STD-1797A 4.2.1.2).")
+
+
+def level_probabilities_table(v: dict) -> Table | None:
+    """The Monte Carlo level probabilities of the verdict ``v`` (its ``level_uncertainty``,
+    :mod:`bench.score.level_uncertainty`) as a table: one row per criterion and overall."""
+    lu = v.get("level_uncertainty")
+    if not lu:
+        return None
+    rows = [(c, f"Level {lu['at_estimate'][c]}",
+             *(f"{probs.get(k, 0.0):.1%}" for k in LEVELS)) for c, probs in
+            lu["probabilities"].items()]
+    return Table(("criterion", "at the estimate", *(f"Level {k}" for k in LEVELS)), rows)
+
+
+def level_lines(v: dict) -> list[str]:
+    """The level probabilities of the verdict ``v`` in words, for the console."""
+    lu = v.get("level_uncertainty")
+    if not lu:
+        return [LEVEL_4]
+    from bench.score.level_uncertainty import format_lines
+
+    return [*format_lines(lu), LEVEL_4]
+
+
+def report_blocks(doc: dict) -> list[Block]:
+    """``identify.md`` and ``identify.html`` as report blocks (:mod:`bench.report.blocks`)."""
     data, fit, est, se = doc["data"], doc["fit"], doc["estimate"], doc["std_error"]
     units = {k: q.unit for k, q in QUANTITIES.items() if q.unit}  # of the stored values
-    lines = [f"# LOES identification of `{data['file']}`", "",
-             "## Record", "",
-             f"- Columns: time `{data['columns']['time'] or 'each channel its own'}`, "
-             f"input `{data['columns']['input']}`, "
-             f"output `{data['columns']['output']}`; {data['samples']} samples at "
-             f"{data['rate_hz']:.6g} samples/s, {data['duration_s']:.6g} s.",
-             *_source_lines(data.get("source") or {}),
-             f"- Input hold: `{data['hold']}`; offsets removed: `{data['remove_offset']}`"
-             + ("; the record does not start or end at rest: the identifier modelled its end "
-                "transients (end terms)." if doc.get("end_terms") else "."), "",
-             "## Identifier", "",
-             f"- `{doc['method']}` {_grid_text(doc)}; converged: {doc['converged']} "
-             f"({doc['reason']}), {doc['iterations']} iterations; {objective_text(doc)}.", "",
-             "## Estimate", "",
-             f"{std_error_text(doc).capitalize()}; "
-             "95 % interval = estimate +- 1.96 standard errors.", ""]
+    out: list[Block] = [Heading(1, spans("LOES identification of ", code(data["file"]))),
+                        Heading(2, "Record"), Bullets(tuple(provenance_lines(doc))),
+                        Heading(2, "Identifier"),
+                        Bullets((f"{doc['method']} {_grid_text(doc)}; converged: "
+                                 f"{doc['converged']} ({doc['reason']}), {doc['iterations']} "
+                                 f"iterations; {objective_text(doc).replace('`', '')}.",)),
+                        Heading(2, "Estimate"),
+                        Paragraph(f"{std_error_text(doc).replace('`', '').capitalize()}; "
+                                  "95 % interval = estimate +- 1.96 standard errors.")]
     other = other_std_error(doc)
     other_head = ("white" if doc["covariance"].startswith("coloured") else "coloured"
                   ) if other else ""
-    lines += ([f"| parameter | estimate | standard error | 95 % interval | {other_head} "
-               "standard error |", "|---|---|---|---|---|"] if other else
-              ["| parameter | estimate | standard error | 95 % interval |", "|---|---|---|---|"])
+    header = ("parameter", "estimate", "standard error", "95 % interval",
+              *((f"{other_head} standard error",) if other else ()))
+    rows = []
     for key, value in est.items():
-        s = se.get(key)
-        unit = f" ({units[key]})" if key in units else ""
-        o = other.get(key)
-        tail = (f" {'' if o is None else f'{o:.3g}'} |" if other else "")
-        lines.append(f"| {key}{unit} | {value:.6g} | {'' if s is None else f'{s:.3g}'} | "
-                     f"{_ci(value, s)} |{tail}" if value is not None
-                     else f"| {key}{unit} | n/a | | |{' |' if other else ''}")
-    lines += ["", "## Fit", ""]
+        s, o = se.get(key), other.get(key)
+        name = f"{key} ({units[key]})" if key in units else key
+        tail = (("" if o is None else f"{o:.3g}",) if other else ())
+        rows.append((name, f"{value:.6g}", "" if s is None else f"{s:.3g}", _ci(value, s), *tail)
+                    if value is not None else (name, "n/a", "", "", *(("",) if other else ())))
+    out += [Table(header, tuple(rows)), Heading(2, "Fit")]
+    lines = []
     if fit.get("skipped"):
-        lines.append(f"- No fit shown: {fit['skipped']}.")
+        lines.append(f"No fit shown: {fit['skipped']}.")
     if fit.get("time_fit_percent") is not None:
-        lines.append(f"- Time domain: fit {fit['time_fit_percent']:.1f} % "
+        lines.append(f"Time domain: fit {fit['time_fit_percent']:.1f} % "
                      "(1 - |y - y_loes| / |y - mean y|); residual RMS "
                      f"{fit['residual_rms']:.4g} against output RMS {fit['output_rms']:.4g}.")
     if fit.get("mil_std_J_measured") is not None:
@@ -243,7 +293,7 @@ def _markdown(doc: dict) -> str:
                if fit["within_envelopes"] else
                f"outside the envelopes at {', '.join(map(str, fit['outside_envelopes_rad_s']))}"
                " rad/s")
-        lines.append(f"- Frequency domain: MIL-STD-1797A J = {fit['mil_std_J_measured']:.3g} "
+        lines.append(f"Frequency domain: MIL-STD-1797A J = {fit['mil_std_J_measured']:.3g} "
                      f"against the record's own response Y/U at {fit['j_points']} well-excited "
                      f"grid points nearest to log-spaced frequencies; measured / LOES {env}. "
                      "The measured response carries the record's noise, which adds to J on "
@@ -251,41 +301,68 @@ def _markdown(doc: dict) -> str:
                      "upper estimate of the LOES mismatch.")
     poor = fit.get("poorly_excited_rad_s") or []
     if "poorly_excited_rad_s" in fit:
-        lines.append("- Excitation: " + (
+        lines.append("Excitation: " + (
             f"{len(poor)} of {data['points']} grid points have an input spectrum more than "
             f"26 dB below its peak (between {poor[0]:g} and {poor[-1]:g} rad/s); they are left "
             "out of J." if poor else
             "the input spectrum stays within 26 dB of its peak over the whole band."))
+    out.append(Bullets(tuple(lines)))
     v = doc.get("verdict")
     if v:
-        lines += ["", "## Flying qualities (MIL-STD-1797A)", "",
-                  f"Category {v['category']}: **Level {v['level']}** overall "
-                  f"({', '.join(f'{k} Level {lv}' for k, lv in v['criteria'].items())}); "
-                  f"n/alpha {v['inputs']['n_alpha_g_per_rad']:.4g} g/rad "
-                  f"({doc.get('n_alpha_source', 'given')}). Criteria and their sources: "
-                  "`bench/score/verdict.py`."]
-    lines += ["", *pitch_criteria_lines(doc.get("pitch_criteria"))]
-    lines += ["", "## Plots", "",
-              "![input, output" + (", LOES, residual" if fit.get("time_fit_percent") is not None
-                                   else "") + "](identify_time.png)", "",
-              "![measured response" + (" and LOES" if not fit.get("skipped") else "")
-              + "](identify_bode.png)", ""]
-    return "\n".join(lines)
+        out += [Heading(2, "Flying qualities (MIL-STD-1797A)"),
+                Paragraph(spans(f"Category {v['category']}: ", strong(f"Level {v['level']}"),
+                                " overall (" + ", ".join(f"{k} Level {lv}" for k, lv in
+                                                        v["criteria"].items())
+                                + f"); n/alpha {v['inputs']['n_alpha_g_per_rad']:.4g} g/rad ("
+                                + doc.get("n_alpha_source", "given") + "). Criteria and their "
+                                "sources: ", code("bench/score/verdict.py"), "."))]
+        table = level_probabilities_table(v)
+        if table is not None:
+            lu = v["level_uncertainty"]
+            out += [Paragraph(f"Level probabilities ({lu['method']}):"), table,
+                    *([Bullets(tuple(lu["warnings"]))] if lu.get("warnings") else [])]
+        out.append(Paragraph(LEVEL_4))
+    criteria = pitch_criteria_lines(doc.get("pitch_criteria"))
+    if criteria:
+        out += [Heading(2, criteria[0].removeprefix("## ")),
+                Bullets(tuple(ln.removeprefix("- ").replace("`", "") for ln in criteria[2:]))]
+    out += [Heading(2, "Plots"),
+            Image("identify_time.png", "input, output" + (
+                ", LOES, residual" if fit.get("time_fit_percent") is not None else "")),
+            Image("identify_bode.png", "measured response" + (
+                " and LOES" if not fit.get("skipped") else ""))]
+    return out
 
 
-def _html(doc: dict, markdown: str, png_paths) -> str:
-    """``identify.html``: the Markdown's text and every plot embedded (base64 PNG)."""
+def _html(doc: dict, blocks: list[Block], png_paths) -> str:
+    """``identify.html``: the report's blocks rendered as a page, every plot embedded (base64
+    PNG ``data:`` URIs, so the file stands alone)."""
     import base64
 
     import jinja2
 
     env = jinja2.Environment(loader=jinja2.PackageLoader("bench.report", "templates"),
                              autoescape=True, keep_trailing_newline=True)
-    plots = [{"name": p.stem, "data": base64.b64encode(p.read_bytes()).decode("ascii")}
-             for p in png_paths]
+    figures = {p.name: {"src": "data:image/png;base64,"
+                               + base64.b64encode(p.read_bytes()).decode("ascii"),
+                        "alt": p.stem, "caption": p.name} for p in png_paths}
+    title = blocks[0]
     return env.get_template("identify.html.j2").render(
-        file=doc["data"]["file"], warnings=doc.get("warnings", []), markdown=markdown,
-        plots=plots)
+        title="".join(s.text for s in title.text), warnings=doc.get("warnings", []),
+        blocks=blocks[1:], figures_by_src=figures)
+
+
+def _axis_label(doc: dict, role: str) -> str:
+    """``NAME (UNIT)`` of the record's ``role`` channel as the identifier saw it: the unit it was
+    converted to (``--output-unit``, an HDF5 ``units`` attribute), else the file's own, which
+    the file does not name."""
+    name = doc["data"]["columns"][role]
+    name = name if isinstance(name, str) else name[0]
+    ch = ((doc["data"].get("source") or {}).get("channels") or {}).get(role) or {}
+    unit = ch.get("converted_to") if ch.get("unit") else None
+    if unit is None:
+        unit = "the file's unit" + (f" x {ch['scale']:g}" if ch.get("scale", 1.0) != 1.0 else "")
+    return f"{name} ({unit})"
 
 
 def _plots(record, doc, curves, out_dir) -> list[Path]:
@@ -293,14 +370,15 @@ def _plots(record, doc, curves, out_dir) -> list[Path]:
     t = record.time_s
     y_loes = curves.get("y_loes")
     fig, axes = plt.subplots(3 if y_loes is not None else 2, 1, figsize=(8, 7), sharex=True)
+    in_label, out_label = (_axis_label(doc, role) for role in ("input", "output"))
     axes[0].plot(t, record.inputs, lw=1)
-    axes[0].set_ylabel(doc["data"]["columns"]["input"])
+    axes[0].set_ylabel(in_label)
     axes[1].plot(t, record.outputs, lw=1, label="measured")
     if y_loes is not None:
         axes[1].plot(t, y_loes, lw=1.2, label="LOES")
         axes[2].plot(t, record.outputs - y_loes, lw=0.8, color="0.3")
-        axes[2].set_ylabel("residual")
-    axes[1].set_ylabel(doc["data"]["columns"]["output"])
+        axes[2].set_ylabel("residual " + out_label[out_label.rindex("("):])
+    axes[1].set_ylabel(out_label)
     axes[1].legend(fontsize=8)
     axes[-1].set_xlabel("time (s)")
     for ax in axes:
@@ -370,10 +448,11 @@ def write_identify_report(record: Record, doc: dict, out_dir) -> tuple[dict, lis
     scratch = Path(tempfile.mkdtemp(prefix=".identify-", dir=out_dir))
     try:
         made = _plots(record, doc, curves, scratch)
-        markdown = _markdown(doc)
+        blocks = report_blocks(doc)
+        markdown = to_markdown(blocks)
         write_text_atomic(scratch / "identify.json", dumps(doc))
         write_text_atomic(scratch / "identify.html",
-                          _html(doc, markdown, [p for p in made if p.suffix == ".png"]))
+                          _html(doc, blocks, [p for p in made if p.suffix == ".png"]))
         write_text_atomic(scratch / "identify.md", markdown)
         paths = []
         for name in [p.name for p in made] + ["identify.json", "identify.html", "identify.md"]:
