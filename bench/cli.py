@@ -9,6 +9,7 @@ import math
 import os
 import re
 import sys
+import time
 from pathlib import Path
 
 from bench.errors import BenchError
@@ -87,6 +88,7 @@ def cmd_run(args) -> int:
     from bench.study.prepare import prepare_all
     from bench.study.results import result_document
 
+    started = time.perf_counter()  # the command's wall time, truths and reports included
     sc = scenario.load(args.scenario)
     seeds = args.seeds if args.seeds is not None else sc.seeds
     if seeds < 1:
@@ -109,7 +111,9 @@ def cmd_run(args) -> int:
         doc["wall_seconds"] = wall
         _emit_json(doc, out / "results.json")
         written = report.write_report(store, out, doc)
-    _log(f"{sc.name}: done in {wall:.1f} s; report: {', '.join(str(p) for p in written)}")
+    _log(f"{sc.name}: done in {time.perf_counter() - started:.1f} s (the runs {wall:.1f} s; "
+         f"plants, truths, store and reports the rest); report: "
+         f"{', '.join(str(p) for p in written)}")
     if args.json:
         _emit_json(doc, args.json)
     return 0
@@ -306,7 +310,9 @@ def _identify_warnings(doc, settings) -> list[str]:
     if None not in theta and not loes.is_stable(theta):
         out.append(f"unstable LOES: {loes.UNSTABLE_REASON}")
     tau = doc["estimate"].get("tau_s")
-    if tau is not None and doc["method"] == "czt-eem-oem" and tau in (0.0, settings.tau_max_s):
+    # time-oe's trust region stays a rounding inside its bounds: within 1 ns is on the bound
+    if tau is not None and doc["method"] in ("czt-eem-oem", "time-oe") and min(
+            abs(tau), abs(tau - settings.tau_max_s)) <= 1e-9:
         out.append(f"tau_s {tau:g} s is on its bound [0, {settings.tau_max_s:g}] (--tau-max): "
                    "the data may want a delay outside it; its standard error means little")
     v = doc.get("verdict")
@@ -322,7 +328,7 @@ def _form_delay_warnings(doc, settings) -> list[str]:
     out = []
     for name in forms.get(doc["form"]).delays:
         tau = doc["estimate"].get(name)
-        if tau is not None and tau in (0.0, settings.tau_max_s):
+        if tau is not None and min(abs(tau), abs(tau - settings.tau_max_s)) <= 1e-9:
             out.append(f"{name} {tau:g} s is on its bound [0, {settings.tau_max_s:g}] "
                        "(--tau-max): the data may want a delay outside it; its standard error "
                        "means little")
@@ -612,7 +618,10 @@ def _level_verdict(zeta, omega, tau, inv_t, n_alpha, airspeed, category, estimat
         if n_alpha is None and airspeed is not None and inv_t is not None and inv_t > 0:
             n_alpha = n_alpha_of({"airspeed_m_s": airspeed}, inv_t_theta2_rad_s=inv_t).value
         if n_alpha is None and not (inv_t is not None and inv_t <= 0):
-            raise verdict.VerdictInputError("n_alpha_g_per_rad must be given (finite and > 0)")
+            raise _UsageError("--n-alpha must be given (finite and > 0), or --airspeed with "
+                              "1/T_theta2 (--inv-t-theta2, or --estimate FILE): n/alpha = "
+                              "V / (g T_theta2)" if airspeed is None or inv_t is None else
+                              "--airspeed: must be finite and > 0 for n/alpha = V / (g T_theta2)")
         return verdict.verdict(zeta, omega, tau, n_alpha, category, inv_t_theta2_rad_s=inv_t,
                                **options)
     except verdict.VerdictInputError as exc:
@@ -738,7 +747,7 @@ def cmd_verdict(args) -> int:
     _wrong_axis_options(args)
     if args.axis == "lateral":
         return _cmd_verdict_lateral(args)
-    zeta, omega, tau, inv_t = args.zeta, args.omega, args.tau, None
+    zeta, omega, tau, inv_t = args.zeta, args.omega, args.tau, args.inv_t_theta2
     if args.estimate:
         est = _estimate_values(args.estimate)
         zeta, omega, tau = est["zeta"], est["omega_rad_s"], est["tau_s"]
@@ -756,8 +765,7 @@ def cmd_verdict(args) -> int:
                        aircraft_class=args.aircraft_class, altitude_m=args.altitude,
                        level3_damping_min_above_20000ft=args.level3_damping_min)
     doc = v.to_dict()
-    doc["pitch_criteria"] = _verdict_pitch_criteria(
-        zeta, omega, tau, inv_t if args.estimate else args.inv_t_theta2)
+    doc["pitch_criteria"] = _verdict_pitch_criteria(zeta, omega, tau, inv_t)
     if args.estimate:
         from bench.score.level_uncertainty import format_lines, level_probabilities
 
@@ -822,7 +830,7 @@ def cmd_tune(args) -> int:
                equal_energy=args.equal_energy, log=_log, scaling=args.scaling,
                max_q=args.max_q, max_theta=args.max_theta, max_alpha=args.max_alpha,
                max_nz=args.max_nz)
-    table = format_table(doc)
+    table = format_table(doc, more_in=doc["outputs"]["table"])
     print(table, file=sys.stderr if args.json == "-" else sys.stdout)
     if args.json:
         _emit_json(doc, args.json)

@@ -50,12 +50,16 @@ __all__ = ["run_rng", "add_noise", "key_to_int", "Sensor", "SENSOR_KINDS", "SENS
            "sensor_problems", "sensor_from_table", "split_samples", "noise_std"]
 
 SENSOR_KINDS = ("white", "gauss-markov")
+MAX_LEVEL = 1.0  # the largest [noise] level: noise RMS equal to the clean RMS
 # the keys of [noise] and [noise.input] (the interface names first), their defaults and rules
 SENSOR_PARAMS = {p.name: p for p in (
     Param("kind", str, "white", "white or first-order Gauss-Markov noise", choices=SENSOR_KINDS),
     Param("correlation_s", float, 0.5, "correlation time of gauss-markov noise", lo=0,
           lo_open=True, unit="s"),
-    Param("level", float, 0.0, "noise std as a fraction of the clean channel's RMS", lo=0),
+    # a fraction, not a percentage: at most 1 (noise std as large as the clean signal's RMS,
+    # 0 dB; the studies go to 0.3); larger noise in physical units is `std`
+    Param("level", float, 0.0, "noise std as a fraction of the clean channel's RMS (0.1 is "
+          "10 %)", lo=0, hi=MAX_LEVEL),
     Param("std", float, 0.0, "noise std in the channel's units (variances add to level's)",
           lo=0),
     Param("bias", float, 0.0, "constant offset in the channel's units"),

@@ -131,11 +131,13 @@ def _separator_hint(cols) -> str:
     return ""
 
 
-def csv_column(cols: dict[str, list[str]], path, name: str, field: str) -> np.ndarray:
+def csv_column(cols: dict[str, list[str]], path, name: str, field: str,
+               finite: bool = True) -> np.ndarray:
     """Column ``name`` of :func:`read_csv_columns`'s ``cols`` as finite floats.
 
     ``field`` says where the name came from (``"--output"``) in the error for a missing column;
-    a value that is not a number, NaN or inf is an error naming the column and the data row.
+    a value that is not a number, NaN or inf is an error naming the column and the data row
+    (NaN and inf are let through with ``finite=False``: the caller checks the span it uses).
     """
     if name not in cols:
         hint = did_you_mean(name, cols) or f" (columns: {', '.join(cols)})"
@@ -144,7 +146,7 @@ def csv_column(cols: dict[str, list[str]], path, name: str, field: str) -> np.nd
         x = np.array([float(v) for v in cols[name]])
     except ValueError as exc:
         raise DataError(f"{path}: column {name!r}: not a number ({exc})") from None
-    if not np.all(np.isfinite(x)):
+    if finite and not np.all(np.isfinite(x)):
         bad = int(np.flatnonzero(~np.isfinite(x))[0])
         raise DataError(f"{path}: column {name!r}: NaN or inf at data row {bad + 1}; "
                         "every sample must be finite")

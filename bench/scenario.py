@@ -63,7 +63,7 @@ from bench.identify.base import COMMON_SETTINGS, Settings
 from bench.identify.reference import REFERENCE_PARAM
 from bench.inputs import INPUT_KINDS
 from bench.inputs import PARAMS as INPUT_PARAMS
-from bench.noise import SENSOR_PARAMS, Sensor, sensor_from_table, sensor_problems
+from bench.noise import MAX_LEVEL, SENSOR_PARAMS, Sensor, sensor_from_table, sensor_problems
 from bench.pilot import PILOT_PARAMS, Pilot, pilot_from_table, pilot_problems
 from bench.turbulence import SEVERITIES
 
@@ -97,7 +97,8 @@ _SCHEMA = {
                      *INPUT_PARAMS.values()),
     "record": _params(Param("rate_hz", float, 32.0, lo=0, lo_open=True),
                       Param("duration_s", float, 30.0, lo=0, lo_open=True)),
-    "noise": _params(*SENSOR_PARAMS.values(), Param("input_level", float, 0.0, lo=0),
+    "noise": _params(*SENSOR_PARAMS.values(), Param("input_level", float, 0.0, lo=0,
+                                                             hi=MAX_LEVEL),
                      Param("input", dict, None)),
     "pilot": PILOT_PARAMS,
     "turbulence": _params(Param("severity", str, "none", "Dryden turbulence (MIL-F-8785C 3.7)",

@@ -140,6 +140,7 @@ class Prediction:
     relative_peak_factor: float
     limit_fraction: float | None
     excursions: dict = field(default_factory=dict)   # LIMITS name -> peak excursion
+    fit_reason: str = ""           # the noise-free fit's own reason (converged or not)
 
     def error(self, key) -> float:
         return math.hypot(self.bias[key], self.std[key])
@@ -231,7 +232,8 @@ def predict(case, base_dir: Path, prep=None) -> Prediction:
                       relative_peak_factor=_active_rpf(clean.inputs),
                       limit_fraction=limit_fraction(clean.info),
                       excursions=excursions(clean, record.dt,
-                                            plants.kind(case.plant["kind"]).channels))
+                                            plants.kind(case.plant["kind"]).channels),
+                      fit_reason=("" if est.converged else f"not converged: {est.reason}"))
 
 
 def _active_rpf(u) -> float:
@@ -642,6 +644,12 @@ def tune(scenario_path, vary: list[str], objective: str = "relative-error",
         if c.prediction is not None:
             c.violations = _violations(c, constraints, limits)
             c.predicted, c.predicted_rel = _predicted_objective(c, name, weights)
+            if not math.isfinite(c.predicted):  # no prediction: not a feasible candidate
+                bad = [k for k in ERROR_KEYS if not math.isfinite(c.prediction.error(k))]
+                c.error = ("no predicted objective: the noise-free fit gives no finite "
+                           f"{', '.join(bad) or 'objective'}"
+                           + (f" ({c.prediction.fit_reason})" if c.prediction.fit_reason
+                              else ""))
             c.split = error_split(c.prediction.bias, c.prediction.std, c.prediction.truth,
                                   weights)
     candidates.sort(key=_rank_key)
@@ -665,7 +673,7 @@ def tune(scenario_path, vary: list[str], objective: str = "relative-error",
         "scenario_input_excursions": dict(base.prediction.excursions)}
     doc["outputs"] = {"plot": [str(p) for p in _plot(doc, out_dir)]}
     table = out_dir / "tune.md"
-    table.write_text(format_table(doc, markdown=True) + "\n")
+    table.write_text(format_table(doc, rows=len(doc["candidates"]), markdown=True) + "\n")
     doc["outputs"]["table"] = str(table)
     if best is not None:
         doc["outputs"]["scenario"] = str(write_tuned_scenario(
@@ -762,11 +770,13 @@ def _conditions_line(doc: dict) -> str:
     return text
 
 
-def format_table(doc: dict, rows: int = 15, markdown: bool = False) -> str:
+def format_table(doc: dict, rows: int = 15, markdown: bool = False,
+                 more_in: str = "tune.md") -> str:
     """The ranked candidates of a ``tune`` document as a fixed-width text (or Markdown) table.
 
     ``bias``/``var`` split the predicted relative error (:func:`error_split`); ``binding`` is the
-    limit that sets each candidate's amplitude."""
+    limit that sets each candidate's amplitude. Beyond ``rows`` candidates a note says they are
+    in ``more_in`` (a file that holds them all)."""
     keys = list(doc["candidates"][0]["params"]) if doc["candidates"] else []
     head = ["rank", *keys, "amplitude", "binding", "objective", "predicted", "bias", "var", "MC",
             *(f"se {QUANTITIES[k].short}" for k in ERROR_KEYS), "feasible"]
@@ -807,7 +817,7 @@ def format_table(doc: dict, rows: int = 15, markdown: bool = False) -> str:
                      "checked by Monte Carlo and ranked by its objective; the rest ranked by "
                      "prediction (MC and prediction differ by the Monte Carlo scatter)")
     if len(doc["candidates"]) > rows:
-        notes.append(f"... {len(doc['candidates']) - rows} more in the JSON document")
+        notes.append(f"... {len(doc['candidates']) - rows} more in {more_in}")
     rot = doc.get("rule_of_thumb")
     if rot:
         notes.append(f"rule of thumb: input.pulse_s = {rot['input.pulse_s']:.3f} s "

@@ -30,7 +30,8 @@ COMMON_SETTINGS = (
     Param("points", int, 200, "points of the uniform grid over the band, where the method "
           "chooses its grid", lo=MIN_POINTS, hi=MAX_POINTS),
     Param("tau_max_s", float, 0.3, "upper bound of the delay (czt-eem-oem: its delay scan and "
-          "its fit; fft-ls fits the delay free of it, as the traditional method does)", lo=0,
+          "its fit; time-oe: its fit; fft-ls fits the delay free of it, as the traditional "
+          "method does)", lo=0,
           hi=MAX_TAU_S, unit="s", option="--tau-max"),
     Param("form", str, forms.DEFAULT_FORM, "LOES form (bench.forms): which outputs are fitted "
           "and how; an identifier fits the forms it declares (FORMS) and refuses the others",

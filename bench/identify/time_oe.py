@@ -231,7 +231,9 @@ def covariances(sens, resid):
 _LOWER = np.concatenate([loes.LOWER, np.full(_N_END, -np.inf)])
 
 
-def _fit(record, theta0, use_ends, max_iter):
+def _fit(record, theta0, use_ends, max_iter, tau_max_s):
+    """Output error from ``theta0`` within the bounds: ``loes.LOWER`` and the delay at most
+    ``tau_max_s`` (``--tau-max``, as for czt-eem-oem)."""
     cache = {}
 
     def model(x):
@@ -244,9 +246,11 @@ def _fit(record, theta0, use_ends, max_iter):
         return cache[key]
 
     lower = _LOWER[: len(theta0)]
-    start = np.maximum(theta0, lower)
+    upper = np.full(len(theta0), np.inf)
+    upper[4] = tau_max_s
+    start = np.minimum(np.maximum(theta0, lower), upper)
     return scipy.optimize.least_squares(lambda x: model(x)[0], start,
-                                        jac=lambda x: -model(x)[1], bounds=(lower, np.inf),
+                                        jac=lambda x: -model(x)[1], bounds=(lower, upper),
                                         method="trf", x_scale="jac", max_nfev=max_iter,
                                         ftol=1e-10, xtol=1e-10, gtol=1e-10)
 
@@ -265,7 +269,8 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
     t_end = record.duration_s if use_ends else None
     eem = initial_values(u_tr, y_tr, omega, tau_grid, t_end, settings.band_rad_s)
     theta0 = np.concatenate([eem[:5], [0.0, 0.0, bias0]]) if use_ends else eem[:5]
-    sol = _fit(record, theta0, use_ends, int(_setting(settings, "max_iter")))
+    sol = _fit(record, theta0, use_ends, int(_setting(settings, "max_iter")),
+               settings.tau_max_s)
     theta, resid, sens = sol.x, sol.fun, -sol.jac
     white, coloured = covariances(sens, resid)
     converged = bool(sol.success) and loes.is_stable(theta[:5])

@@ -25,6 +25,7 @@ Rules, in order:
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -70,10 +71,42 @@ def _check_time(ch: Channel, path: Path, word: str, role: str) -> None:
         i = int(back[0]) + 1
         raise DataError(f"{label}: time must increase strictly (for --{role} {ch.name!r}: "
                         f"sample {i} at t = {t[i]:.6g} s follows t = {t[i - 1]:.6g} s)")
-    if not np.all(np.isfinite(ch.values)):
-        bad = int(np.flatnonzero(~np.isfinite(ch.values))[0])
-        raise DataError(f"{path}: --{role} {ch.name!r}: NaN or inf at t = {t[bad]:.6g} s; "
-                        "every sample must be finite")
+
+
+def _finite_span(ch: Channel, path: Path, role: str, start: float, end: float
+                 ) -> tuple[int, int]:
+    """Indices ``lo, hi`` of the samples of ``ch`` to keep: its finite run around the span used
+    ``[start, end]`` (a step's slack), so that no filter or interpolation reaches a NaN or inf
+    outside it; NaN or inf inside the span is an error naming the channel and the time."""
+    t, x = ch.time_s, ch.values
+    bad = ~np.isfinite(x)
+    if not bad.any():
+        return 0, t.size
+    slack = _median_step(t)
+    inside = bad & (t >= start - slack) & (t <= end + slack)
+    if inside.any():
+        i = int(np.flatnonzero(inside)[0])
+        raise DataError(f"{path}: --{role} {ch.name!r}: NaN or inf at t = {t[i]:.6g} s; "
+                        "every sample of the span used must be finite (cut it out with "
+                        "--window)")
+    before = np.flatnonzero(bad & (t < start))
+    after = np.flatnonzero(bad & (t > end))
+    return (int(before[-1]) + 1 if before.size else 0), (int(after[0]) if after.size else t.size)
+
+
+def _finite_channels(channels: dict[str, Channel], path: Path, start: float, end: float
+                     ) -> dict[str, Channel]:
+    """The channels cut to their finite runs (:func:`_finite_span`); channels on one clock are
+    cut alike, so they stay on it."""
+    spans = {role: _finite_span(ch, path, role, start, end) for role, ch in channels.items()}
+    clocks = list(channels.values())
+    if all(np.array_equal(c.time_s, clocks[0].time_s) for c in clocks):
+        lo, hi = max(s[0] for s in spans.values()), min(s[1] for s in spans.values())
+        spans = dict.fromkeys(channels, (lo, hi))
+    return {role: ch if spans[role] == (0, ch.time_s.size) else
+            dataclasses.replace(ch, time_s=ch.time_s[slice(*spans[role])],
+                                values=ch.values[slice(*spans[role])])
+            for role, ch in channels.items()}
 
 
 def _median_step(t: np.ndarray) -> float:
@@ -102,15 +135,22 @@ def _is_on(t: np.ndarray, start: float, rate_hz: float) -> bool:
 
 
 def _shared_clock(channels: dict[str, Channel], path: Path, word: str,
-                  window) -> Grid:
+                  window, max_step_ratio: float = MAX_STEP_RATIO) -> Grid:
     first = next(iter(channels.values()))
     t = first.time_s
+    start, end = window if window is not None else (t[0], t[-1])
+    # a gap is a gap, said so (named by the shared time stamps), before any non-uniformity
+    _check_gaps(dataclasses.replace(first, name=first.time_name or first.name), path, word,
+                start, end, max_step_ratio)
     steps = np.diff(t)
     dt = float(np.median(steps))
-    if np.max(np.abs(steps - dt)) > UNIFORM_TOLERANCE * dt:
+    used = (t[1:] > start) & (t[:-1] < end)  # the steps inside the span used
+    steps, t_used = steps[used], t[:-1][used]
+    if steps.size and np.max(np.abs(steps - dt)) > UNIFORM_TOLERANCE * dt:
         worst = int(np.argmax(np.abs(steps - dt)))
         raise DataError(f"{path}: {word} {first.time_name!r}: non-uniform sampling (step "
-                        f"{steps[worst]:.6g} s after t = {t[worst]:.6g} s, median {dt:.6g} s); "
+                        f"{steps[worst]:.6g} s after t = {t_used[worst]:.6g} s, median "
+                        f"{dt:.6g} s); "
                         "resample to a uniform grid first, or give a rate (--rate) to resample")
     keep = slice(None)
     if window is not None:
@@ -202,9 +242,10 @@ def resample(channels: dict[str, Channel], path: Path, word: str, *, rate_hz: fl
             raise DataError(f"{path}: window [{t0:g}, {t1:g}] s is outside the record: the "
                             f"channels cover {start:.6g}..{end:.6g} s ({spans})")
         start, end = max(t0, start), min(t1, end)
+    channels = _finite_channels(channels, path, start, end)
     clocks = list(channels.values())
     if rate_hz is None and all(np.array_equal(c.time_s, clocks[0].time_s) for c in clocks):
-        return _shared_clock(channels, path, word, window and (start, end))
+        return _shared_clock(channels, path, word, window and (start, end), max_step_ratio)
     for ch in channels.values():
         _check_gaps(ch, path, word, start, end, max_step_ratio)
     own = {role: 1.0 / _median_step(ch.time_s) for role, ch in channels.items()}

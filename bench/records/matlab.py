@@ -8,6 +8,8 @@ picks column ``i`` (0-based) of a matrix whose rows are samples (``z[1]`` is MAT
 
 from __future__ import annotations
 
+import struct
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -65,11 +67,15 @@ def read(path: Path, specs: dict[str, str], time: str | None) -> dict[str, Chann
         if is_v73(fh.read(520)):
             return hdf5.read(path, specs, time, matlab=True)
     import scipy.io
+    from scipy.io.matlab import MatReadError
 
     try:
         tree = scipy.io.loadmat(path, simplify_cells=True, squeeze_me=False)
-    except (ValueError, TypeError, OSError, NotImplementedError) as exc:
-        raise DataError(f"{path}: not a readable MATLAB file ({exc})") from None
+    # scipy.io reports a truncated or corrupt file by whatever its parser hit first
+    except (MatReadError, ValueError, TypeError, OSError, NotImplementedError, IndexError,
+            KeyError, EOFError, struct.error, zlib.error, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: not a readable MATLAB file ({type(exc).__name__}: "
+                        f"{exc or 'corrupt or truncated'})") from None
     out = {}
     for role, text in specs.items():
         name = ChannelName(text, text) if _find(tree, text) else parse_name(text)

@@ -33,6 +33,7 @@ def read(path: Path, specs: dict[str, str], time: str | None) -> dict[str, Chann
         if time_name is None:
             raise DataError(f"{path}: --time: required for a CSV file (the time column, s)")
         out[role] = Channel(name=text, time_s=csv_column(cols, path, time_name, "--time"),
-                            values=csv_column(cols, path, base, f"--{role}"),
+                            # NaN outside the span used is no error (bench.records.grid)
+                            values=csv_column(cols, path, base, f"--{role}", finite=False),
                             time_name=time_name)
     return out

@@ -5,6 +5,8 @@ spread reported."""
 
 from __future__ import annotations
 
+import os
+import platform
 import shutil
 import statistics
 import tempfile
@@ -141,8 +143,30 @@ def _plant_benchmarks() -> dict:
     return out
 
 
+def machine() -> dict:
+    """The machine the figures were measured on, as it is (not as assumed): its cores, the
+    processor, the Python, and the load averages over 1, 5 and 15 minutes when the run started
+    (a load near or above the cores means other work shared them)."""
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    return {"cores": os.cpu_count(), "processor": platform.processor() or platform.machine(),
+            "system": f"{platform.system()} {platform.release()}",
+            "python": platform.python_version(),
+            "load_average_1_5_15_min": list(load) if load else None}
+
+
+def machine_text(m: dict) -> str:
+    """One line of :func:`machine` for the report."""
+    load = m.get("load_average_1_5_15_min")
+    busy = ("" if not load else
+            f"; load average {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1 / 5 / 15 min) "
+            f"at the start: {'shared with other work' if load[0] >= 0.5 * m['cores'] else 'quiet'}")
+    return (f"Machine: {m['cores']} cores ({m['processor']}, {m['system']}, Python "
+            f"{m['python']}){busy}; ratios are measured within one run.")
+
+
 def run_perf(out_path: Path, seeds: int = 100, quick: bool = False) -> dict:
     """Measure everything and write the Markdown report to ``out_path``."""
+    here = machine()
     tmp = Path(tempfile.mkdtemp(prefix="loes-perf-"))
     table2 = ROOT / "scenarios" / "table2.toml"
     try:
@@ -159,6 +183,7 @@ def run_perf(out_path: Path, seeds: int = 100, quick: bool = False) -> dict:
         shutil.rmtree(tmp, ignore_errors=True)
     n_ids = 28 * seeds
     res = {
+        "machine": here,
         "identify": ident,
         "table2": {"seeds": seeds, "identifications": n_ids, "serial_s": serial,
                    "parallel2_s": parallel, "ids_per_s_serial": n_ids / serial,
@@ -178,7 +203,8 @@ def run_perf(out_path: Path, seeds: int = 100, quick: bool = False) -> dict:
 def _markdown(r) -> str:
     t2 = r["table2"]
     lines = ["# Benchmarks (`loes-bench perf`)", "",
-             "Machine: 2 cores, shared and noisy; ratios are measured within one run.", "",
+             machine_text(r["machine"]) if r.get("machine") else
+             "Machine: not recorded with these figures.", "",
              "## Identification time, F-14 3-2-1-1 record (30 s, 32 samples/s, 10 % noise)", "",
              "| method | median ms | p90 ms | runs | target |", "|---|---|---|---|---|"]
     for name, d in r["identify"].items():
