@@ -919,8 +919,8 @@ def _export_format(args) -> str:
 
 
 def cmd_compare(args) -> int:
-    from bench.report.blocks import Image, to_markdown
-    from bench.report.league import league, league_blocks
+    from bench.report.blocks import Heading, Image, to_markdown
+    from bench.report.league import league, league_blocks, ranking_blocks
     from bench.study.store import Store
 
     with Store.open_existing(Path(args.results)) as store:
@@ -930,9 +930,14 @@ def cmd_compare(args) -> int:
                           "(identify.method in [matrix])")
     if args.json:
         _emit_json(table, args.json)
-    if args.json != "-":
-        blocks = [b for b in league_blocks(table) if not isinstance(b, Image)]
+    if args.json != "-":  # the answer first; the tables behind it with --full
+        blocks = [Heading(1, f"{table['scenario']}: method comparison"), *ranking_blocks(table)]
+        if args.full:
+            blocks += [b for b in league_blocks(table) if not isinstance(b, Image)]
         sys.stdout.write(to_markdown(blocks))
+        if not args.full:
+            print("\nEvery method's bias, std, RMSE, error-bar ratio and coverage per case, and "
+                  "every difference: loes-bench compare --full (or --json FILE).")
     return 0
 
 
@@ -1199,6 +1204,8 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
     cp = sub.add_parser("compare", help="league table of a study's methods")
     cp.add_argument("results", help="a study folder (or its results.sqlite)")
     cp.add_argument("--json", metavar="FILE|-", help="write the league document ('-': stdout)")
+    cp.add_argument("--full", action="store_true",
+                    help="after the ranking, every method's full table and the differences")
     cp.set_defaults(func=cmd_compare)
 
     ex = sub.add_parser("export", help="a study's runs as CSV or JSON")

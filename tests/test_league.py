@@ -145,7 +145,14 @@ def test_compare_command(tmp_path, capsys):
         pass
     assert cli.main(["compare", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("## Method comparison")
+    # the ranking first: the least RMSE per quantity, the lead against its bootstrap interval
+    assert out.startswith("# hand-made: method comparison\n\n## Ranking")
+    assert ("| 3-2-1-1 | 20 % | zeta | czt-eem-oem 0.024 | fft-ls 0.082 | no (95 % interval "
+            "-0.0200 to +0.1000) | czt-eem-oem |") in out  # 3 runs: the lead is within it
+    assert "## Method comparison" not in out and "--full" in out
+    assert cli.main(["compare", str(tmp_path), "--full"]) == 0
+    out = capsys.readouterr().out
+    assert out.index("## Ranking") < out.index("## Method comparison")
     assert "| 3-2-1-1, 20 % noise | czt-eem-oem | 100% | 2.50 | 2.50 |" in out
     # zeta: std ratio 0.1 / sqrt(0.002 / 3), RMSE sqrt(0.02 / 3) - sqrt(0.0008 / 3)
     assert "| 3-2-1-1, 20 % noise | fft-ls vs czt-eem-oem | 3.87x * / +0.0653 |" in out

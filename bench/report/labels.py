@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Quantity", "QUANTITIES", "INPUT_WORDS", "case_words", "case_name", "bandwidth_text",
+__all__ = ["Quantity", "QUANTITIES", "INPUT_WORDS", "case_words", "case_name", "natural_key",
+           "bandwidth_text",
            "dropback_text"]
 
 
@@ -39,6 +40,19 @@ QUANTITIES = {
 # input kinds as flight test writes them (bench.inputs); others are shown as they are
 INPUT_WORDS = {"3211": "3-2-1-1", "doublet": "doublet", "pulse": "pulse", "step": "step",
                "sweep": "sweep", "multisine": "multisine"}
+
+
+def natural_key(key: str, value) -> tuple:
+    """A sort key putting a parameter's values in their natural order: turbulence severities
+    none, light, moderate, severe (``bench.turbulence.SEVERITIES``), numbers by value, the rest
+    by their text."""
+    from bench.turbulence import SEVERITIES
+
+    if key == "turbulence.severity" and value in SEVERITIES:
+        return (0, SEVERITIES.index(value), "")
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return (1, float(value), "")
+    return (2, 0.0, str(value))
 
 
 def case_words(params: dict) -> str:

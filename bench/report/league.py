@@ -22,13 +22,14 @@ import math
 import numpy as np
 
 from bench.report.blocks import Heading, Image, Paragraph, Table, code, spans, strong
-from bench.report.labels import QUANTITIES, case_words
+from bench.report.labels import QUANTITIES, case_words, natural_key
 from bench.report.plotting import pyplot, save_figure
 from bench.score.stats import TABLE2_KEYS, std_rel_se
 from bench.study.results import result_document
 
-__all__ = ["league", "league_blocks", "headline", "write_league_plot", "LEAGUE_PLOT", "COVER_Z",
-           "BOOTSTRAP_DRAWS", "BOOTSTRAP_SEED"]
+__all__ = ["league", "league_blocks", "headline", "ranking", "ranking_blocks",
+           "few_seeds_caveat", "write_league_plot", "LEAGUE_PLOT", "COVER_Z", "BOOTSTRAP_DRAWS",
+           "BOOTSTRAP_SEED", "ERROR_BAR_RANGE", "FEW_SEEDS"]
 
 METHOD_KEY = "identify.method"
 NOISE_KEY = "noise.level"
@@ -36,6 +37,12 @@ COVER_Z = 1.96  # two-sided 95 % normal quantile
 BOOTSTRAP_DRAWS = 2000
 BOOTSTRAP_SEED = 20160301
 LEAGUE_PLOT = "league"
+# an error bar is honest when the Monte Carlo std is within this factor range of the mean
+# reported standard error (issue 3's target; the error-bar ratio r = std / mean SE)
+ERROR_BAR_RANGE = (0.8, 1.25)
+# below this many seeds a Monte Carlo std, error-bar ratio or coverage is itself rough (a std
+# from n runs has a relative standard error of about 1 / sqrt(2 (n - 1)): 13 % at 30)
+FEW_SEEDS = 30
 
 
 def _group_key(params: dict) -> tuple:
@@ -45,7 +52,7 @@ def _group_key(params: dict) -> tuple:
 def _reading_order(group: dict) -> tuple:
     """Plant and input first, then the noise level (numerically)."""
     params = group["params"]
-    return (tuple(repr(v) for k, v in params.items() if k != NOISE_KEY),
+    return (tuple(natural_key(k, v) for k, v in params.items() if k != NOISE_KEY),
             float(params.get(NOISE_KEY, 0.0)))
 
 
@@ -162,7 +169,7 @@ def league(store, doc: dict | None = None) -> dict:
                                                      ca["truth"][key], rng)})
         out.append({"params": g["params"], "case": g["case"], "methods": rows,
                     "differences": diffs})
-    return {"schema_version": 1, "scenario": doc.get("scenario"),
+    return {"schema_version": 1, "scenario": doc.get("scenario"), "seeds": seeds,
             "bootstrap": {"draws": BOOTSTRAP_DRAWS, "seed": BOOTSTRAP_SEED}, "groups": out}
 
 
@@ -226,7 +233,9 @@ def league_blocks(table: dict) -> list:
                 "truth's; r = error-bar ratio (std / mean reported SE, 1 = honest); cov. = "
                 "fraction of runs whose estimate ± 1.96 SE covers the Monte Carlo mean (95 % "
                 "for honest error bars, apart from the bias). Computed by ",
-                code("bench/report/league.py"), ".")),
+                code("bench/report/league.py"), ".",
+                *((" " + few_seeds_caveat(table.get("seeds")),)
+                  if few_seeds_caveat(table.get("seeds")) else ()))),
             Table(head, rows),
             Heading(3, "Differences larger than their Monte Carlo uncertainty"),
             Paragraph(f"Per pair of methods \"b vs a\" and quantity: std_b / std_a and RMSE_b - "
@@ -248,18 +257,103 @@ def league_blocks(table: dict) -> list:
                   "method, one row per plant and input")]
 
 
-def headline(table: dict) -> list[tuple]:
-    """The league's verdict in running text, one item per plant and input at its highest noise
-    level: per quantity the methods by RMSE, least first, and whether the leader's difference
-    from the runner-up exceeds its paired-bootstrap 95 % interval ("<") or not ("≈")."""
+def _top_groups(table: dict) -> list[dict]:
+    """One group per plant and input (every parameter but the noise level): its highest noise
+    level's, in the league's reading order."""
     top: dict[tuple, dict] = {}
     for g in table["groups"]:
         rest = tuple((k, repr(v)) for k, v in g["params"].items() if k != NOISE_KEY)
         level = float(g["params"].get(NOISE_KEY, 0.0))
         if rest not in top or level > float(top[rest]["params"].get(NOISE_KEY, 0.0)):
             top[rest] = g
+    return list(top.values())
+
+
+def _honest(m: dict, key: str) -> bool:
+    r = m["quantities"][key]["error_bar_ratio"]
+    return r is not None and ERROR_BAR_RANGE[0] <= r <= ERROR_BAR_RANGE[1]
+
+
+def ranking(table: dict) -> list[dict]:
+    """The league's answer, per plant and input at its highest noise level and per quantity:
+    the method with the least RMSE against the MIL-STD truth, the runner-up, whether the lead
+    exceeds its Monte Carlo uncertainty (0 outside the paired-bootstrap 95 % interval of the
+    RMSE difference, :func:`league`) and which methods' error bars are honest
+    (:data:`ERROR_BAR_RANGE`)."""
+    rows = []
+    for g in _top_groups(table):
+        rest = {k: v for k, v in g["params"].items() if k != NOISE_KEY}
+        for key in TABLE2_KEYS:
+            ranked = sorted((m for m in g["methods"] if m["quantities"][key]["rmse"] is not None),
+                            key=lambda m: m["quantities"][key]["rmse"])
+            if len(ranked) < 2:
+                continue
+            best, second = ranked[0], ranked[1]
+            d = next(d for d in g["differences"] if d["quantity"] == key
+                     and {d["a"], d["b"]} == {best["method"], second["method"]})
+            ci = d["rmse_diff_ci"]
+            if ci is not None and d["b"] == best["method"]:  # the runner-up's minus the best's
+                ci = [-ci[1], -ci[0]]
+            rows.append({"case": case_words(rest) or "all cases",
+                         "noise_level": float(g["params"].get(NOISE_KEY, 0.0)),
+                         "quantity": key, "best": best["method"],
+                         "best_rmse": best["quantities"][key]["rmse"],
+                         "runner_up": second["method"],
+                         "runner_up_rmse": second["quantities"][key]["rmse"],
+                         "lead_exceeds_uncertainty": bool(d["rmse_differs"]),
+                         "lead_ci": ci,
+                         "honest_error_bars": [m["method"] for m in ranked if _honest(m, key)]})
+    return rows
+
+
+def few_seeds_caveat(seeds) -> str:
+    """A sentence for every figure from fewer than :data:`FEW_SEEDS` seeds, else ""."""
+    if seeds is None or seeds >= FEW_SEEDS:
+        return ""
+    return (f"Caveat: {seeds} seeds per case, fewer than {FEW_SEEDS}: each std, error-bar ratio "
+            f"and coverage here is rough (a std from {seeds} runs has a relative standard error "
+            f"of about {1 / math.sqrt(2 * max(seeds - 1, 1)):.0%}).")
+
+
+def ranking_blocks(table: dict) -> list:
+    """The ranking (:func:`ranking`) as report blocks: a heading, how to read it, one table
+    row per plant, input and quantity; empty without a league."""
+    rows = ranking(table)
+    if not rows:
+        return []
+    cells = []
+    for r in rows:
+        q = QUANTITIES[r["quantity"]]
+        ci = r["lead_ci"]
+        interval = ("" if ci is None else
+                    f" (95 % interval {ci[0] * q.scale:+.{q.digits + 1}f} to "
+                    f"{ci[1] * q.scale:+.{q.digits + 1}f})")
+        cells.append((r["case"], f"{r['noise_level'] * 100:g} %", q.label,
+                      f"{r['best']} {_scaled(r['best_rmse'], r['quantity'])}",
+                      f"{r['runner_up']} {_scaled(r['runner_up_rmse'], r['quantity'])}",
+                      ("yes" if r["lead_exceeds_uncertainty"] else "no") + interval,
+                      ", ".join(r["honest_error_bars"]) or "none"))
+    boot = table["bootstrap"]
+    caveat = few_seeds_caveat(table.get("seeds"))
+    return [Heading(2, "Ranking"),
+            Paragraph(f"Per plant and input at its highest noise level and per quantity: the "
+                      f"method with the least RMSE against the MIL-STD-1797A truth, the "
+                      f"runner-up, whether the lead exceeds its Monte Carlo uncertainty (yes when "
+                      f"0 lies outside the paired-bootstrap 95 % interval of the runner-up's "
+                      f"RMSE minus the leader's, {boot['draws']} draws, seed {boot['seed']}), "
+                      f"and the methods whose error bars are honest (error-bar ratio within "
+                      f"{ERROR_BAR_RANGE[0]}-{ERROR_BAR_RANGE[1]}), least RMSE first."
+                      + (f" {caveat}" if caveat else "")),
+            Table(("plant, input", "noise", "quantity", "least RMSE", "runner-up",
+                   "lead beyond the Monte Carlo uncertainty", "honest error bars"), cells)]
+
+
+def headline(table: dict) -> list[tuple]:
+    """The league's verdict in running text, one item per plant and input at its highest noise
+    level: per quantity the methods by RMSE, least first, and whether the leader's difference
+    from the runner-up exceeds its paired-bootstrap 95 % interval ("<") or not ("≈")."""
     items = []
-    for g in top.values():
+    for g in _top_groups(table):
         rest = {k: v for k, v in g["params"].items() if k != NOISE_KEY}
         level = float(g["params"].get(NOISE_KEY, 0.0))
         parts = []
@@ -322,6 +416,8 @@ def write_league_plot(table: dict, out_dir) -> list:
             ax.grid(True, alpha=0.3)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8)
-    fig.suptitle("Std (solid) and RMSE against the truth (dashed) per method")
+    caveat = few_seeds_caveat(table.get("seeds"))
+    fig.suptitle("Std (solid) and RMSE against the truth (dashed) per method"
+                 + (f"\n{table['seeds']} seeds per case (< {FEW_SEEDS}): rough" if caveat else ""))
     fig.tight_layout(rect=(0, 0.06, 1, 0.97))
     return save_figure(fig, out_dir, LEAGUE_PLOT)

@@ -20,7 +20,13 @@ import jinja2
 
 from bench.report import fq_plots
 from bench.report.blocks import Block, Heading, Image, Paragraph, Table, code, spans, strong
-from bench.report.labels import bandwidth_text, case_name, dropback_text
+from bench.report.labels import (
+    bandwidth_text,
+    case_name,
+    case_words,
+    dropback_text,
+    natural_key,
+)
 from bench.score import fq
 from bench.score.n_alpha import AIRSPEED_CAVEAT
 from bench.study.results import result_document
@@ -66,7 +72,8 @@ def _template() -> jinja2.Template:
 
 def write_html(store, out_dir, doc: dict | None = None, summary: Sequence[Block] | None = None,
                evaluation: list[dict] | None = None, plots=None,
-               lead: Sequence[tuple] | None = None) -> Path:
+               lead: Sequence[tuple] | None = None,
+               ranking: Sequence[Block] | None = None) -> Path:
     """Write the study's self-contained ``report.html`` into ``out_dir``.
 
     Parameters
@@ -92,6 +99,9 @@ def write_html(store, out_dir, doc: dict | None = None, summary: Sequence[Block]
         The verdict the page opens with (the paper's claims, the league's headline), before the
         MIL-STD-1797A Levels of the truth and of the identified LOES; beside it the key chart,
         the first of :data:`KEY_FIGURES` in ``out_dir``.
+    ranking : sequence of bench.report.blocks blocks, optional
+        The league's ranking (:func:`bench.report.league.ranking_blocks`), right after the
+        verdict, before the details.
 
     Returns
     -------
@@ -121,7 +131,7 @@ def write_html(store, out_dir, doc: dict | None = None, summary: Sequence[Block]
         shown.add(key.name)
     judged = any(not ev.get("skipped") for ev in evaluation)
     page = _template().render(
-        title=title, lead=[*(lead or []), *_fq_verdict(evaluation)],
+        title=title, lead=[*(lead or []), *_fq_verdict(evaluation)], ranking=list(ranking or []),
         key_figure=None if key is None else _figure(key),
         key_src=None if key is None else key.name,
         conditions=_conditions(doc, meta, evaluation),
@@ -207,7 +217,7 @@ def _case_table(doc: dict, evaluation: list[dict]) -> dict:
             "tau (ms)", "1/T_theta2 (rad/s)", "J / truth J (median over runs)",
             "J of median LOES", "median LOES in envelopes", "truth Level", "median LOES Level",
             "plant bandwidth (MIL-STD-1797A 4.2.1.2)", "median LOES dropback (Gibson)"]
-    rows = []
+    rows, notes = [], []
     for i, c in enumerate(doc["cases"]):
         ev = by_index.get(i, {})
         t, st = c["truth"], c["stats"]
@@ -225,9 +235,22 @@ def _case_table(doc: dict, evaluation: list[dict]) -> dict:
             (_yes_no(fit.get("within_envelopes")), ""),
             _level_cell((ev.get("truth") or {}).get("level")),
             _level_cell(median.get("level")),
-            *_pitch_cells(ev.get("pitch_criteria")),
+            *(_short_cell(text, notes) for text in _pitch_cells(ev.get("pitch_criteria"))),
         ])
-    return {"head": head, "rows": rows, "text_cols": 1}
+    return {"head": head, "rows": rows, "text_cols": 1,
+            "notes": [f"[{k}] {text}" for k, text in enumerate(notes, start=1)]}
+
+
+def _short_cell(cell: tuple[str, str], notes: list[str]) -> tuple[str, str]:
+    """A table cell kept short: a long sentence's reading (after its first ": ") goes to the
+    table's numbered notes (each once), the cell keeps its figures and the note's number."""
+    text, css = cell
+    head, sep, tail = text.partition(": ")
+    if not sep or len(text) <= 60:
+        return cell
+    if tail not in notes:
+        notes.append(tail)
+    return (f"{head} [{notes.index(tail) + 1}]", css)
 
 
 def _pitch_cells(criteria: dict | None) -> list[tuple[str, str]]:
@@ -270,10 +293,14 @@ def _pitch_lead(evaluation: list[dict]) -> list[tuple]:
         if pc:
             text = (f"plant pitch-attitude bandwidth {bandwidth_text(pc.get('plant'))}; truth "
                     f"LOES dropback {dropback_text((pc.get('truth') or {}).get('loes_dropback'))}")
-            seen.setdefault(text, []).append(ev["case_index"])
+            where = case_words({k: v for k, v in (ev.get("params") or {}).items()
+                                if k not in ("noise.level", "identify.method")})
+            names = seen.setdefault(text, [])
+            if where not in names:
+                names.append(where)
     return [spans(strong("Beside the Levels (no Level of their own)"),
-                  f" ({'all cases' if len(seen) == 1 else f'cases {cases}'}): {text}.")
-            for text, cases in seen.items()]
+                  f" ({'all cases' if len(seen) == 1 else '; '.join(n or 'base' for n in names)}"
+                  f"): {text}.") for text, names in seen.items()]
 
 
 def _fq_notes(evaluation: list[dict]) -> list[str]:
@@ -309,9 +336,9 @@ def _level_table(evaluation: list[dict]) -> dict | None:
     head = [*other, "noise", "method", "category", "truth Level", "judged / runs",
             "Level 1", "Level 2", "Level 3", "worse than 3", "no fit", "damping L1", "CAP L1",
             "tau L1", "runs in envelopes"]
-    ordered = sorted(judged, key=lambda ev: ([str(ev["params"].get(k)) for k in other],
-                                             float(ev["params"].get("noise.level", 0.0)),
-                                             str(ev["params"].get("identify.method"))))
+    ordered = sorted(judged, key=lambda ev: (
+        [natural_key(k, ev["params"].get(k)) for k in other],
+        float(ev["params"].get("noise.level", 0.0)), str(ev["params"].get("identify.method"))))
     rows = []
     for ev in ordered:
         fractions = ev["level_fractions"] or {}

@@ -32,7 +32,15 @@ from bench.report.blocks import (
     to_markdown,
 )
 from bench.report.labels import QUANTITIES, case_name
-from bench.report.league import headline, league, league_blocks, write_league_plot
+from bench.report.league import (
+    ERROR_BAR_RANGE,
+    few_seeds_caveat,
+    headline,
+    league,
+    league_blocks,
+    ranking_blocks,
+    write_league_plot,
+)
 from bench.report.plotting import pyplot, save_figure
 from bench.score.stats import STAT_KEYS, TABLE2_KEYS, std_rel_se
 from bench.study.results import result_document
@@ -145,7 +153,9 @@ def _summary_blocks(doc, title) -> list:
            Paragraph("Error-bar ratio = Monte Carlo std / mean reported standard error (1 = "
                      "honest). J / truth J: the identified LOES's MIL-STD-1797A mismatch against "
                      "the plant's response over the truth's band, divided by the truth's own J "
-                     "(1 = as good a match as the best LOES)."),
+                     "(1 = as good a match as the best LOES)."
+                     + (f" {few_seeds_caveat(doc.get('seeds'))}"
+                        if few_seeds_caveat(doc.get("seeds")) else "")),
            *_errorbar_blocks(doc), *_severity_blocks(doc)]
     infos = [(case_name(c), c.get("plant_info") or {}) for c in doc["cases"]]
     infos = [(label, i) for label, i in infos if i]
@@ -162,7 +172,6 @@ def _summary_blocks(doc, title) -> list:
     return out
 
 
-ERROR_BAR_RANGE = (0.8, 1.25)  # issue 3: an honest error bar is within this of the scatter
 
 
 def _errorbar_blocks(doc) -> list:
@@ -176,7 +185,9 @@ def _errorbar_blocks(doc) -> list:
                "Monte Carlo std; e_band = the same with the bound of the record's DFT bins inside "
                "the identifier's band (the information a band-limited fit has to work with; a "
                "zoom transform on a finer grid also sees a little leakage from outside the band, "
-               "so e_band may slightly exceed 1; ", code("bench/score/crlb.py"), ")."))]
+               "so e_band may slightly exceed 1; ", code("bench/score/crlb.py"), ").",
+               *((" " + few_seeds_caveat(doc.get("seeds")),)
+                 if few_seeds_caveat(doc.get("seeds")) else ())))]
     rows = []
     inside = total = 0
     for c in doc["cases"]:
@@ -553,20 +564,27 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
     written = []
     table = league(store, doc)
     comparison = league_blocks(table)
-    main = _summary_blocks(doc, title) + comparison
+    lead = list(_table2_claims(doc, paper_reference) if layout == "table2" else [])
+    lead += headline(table)
+    ranked = ranking_blocks(table)
+    opening = ([Heading(2, "Verdict"), Bullets(tuple(lead))] if lead else []) + ranked
+    summary = _summary_blocks(doc, title)
+    main = summary[1:] + comparison  # the details, after the answer
+    summary_md = [summary[0], *opening, Heading(2, "Conditions and cases"), *main]
     from bench.report.page import level_blocks
     from bench.score import fq
 
     evaluation = fq.evaluate_study(store)
     p = out_dir / "summary.md"
-    p.write_text(to_markdown(main + level_blocks(evaluation)))  # the HTML has them as tables
+    p.write_text(to_markdown(summary_md + level_blocks(evaluation)))  # the HTML: as tables
     written.append(p)
     _write_csv(out_dir / "summary.csv", _case_rows(doc))
     written.append(out_dir / "summary.csv")
     if layout == "table2":
         main, rows, claims = _table2(doc, title, paper_reference)
-        main = main + comparison
-        (out_dir / "table2.md").write_text(to_markdown(main))
+        main = main[1:] + comparison  # its title, the ranking, then the tables
+        (out_dir / "table2.md").write_text(to_markdown([Heading(1, title or "Table 2"), *ranked,
+                                                        *main]))
         _write_csv(out_dir / "table2.csv", rows)
         (out_dir / "table2.json").write_text(json.dumps(
             {"schema_version": 1, "scenario": doc["scenario"], "rows": rows, **claims},
@@ -575,9 +593,7 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
     written += write_league_plot(table, out_dir)
     written += _time_histories(store, doc, out_dir)
     written += _bode(store, doc, out_dir)
-    lead = list(_table2_claims(doc, paper_reference) if layout == "table2" else [])
-    lead += headline(table)
-    written += _flying_qualities(store, out_dir, doc, main, lead, evaluation, written)
+    written += _flying_qualities(store, out_dir, doc, main, lead, evaluation, written, ranked)
     return written
 
 
@@ -588,7 +604,8 @@ def _table2_claims(doc, paper_reference) -> list:
     return [spans(line) for line in lines]
 
 
-def _flying_qualities(store, out_dir, doc, main, lead, evaluation, made) -> list[Path]:
+def _flying_qualities(store, out_dir, doc, main, lead, evaluation, made, ranked=()
+                      ) -> list[Path]:
     """MIL-STD-1797A verdicts per case (truth and level fractions, ``evaluation``), their charts,
     and the self-contained HTML report of the study, with the ``main`` report blocks as its
     summary and every plot of the run embedded (``made``: the files written before)."""
@@ -601,5 +618,5 @@ def _flying_qualities(store, out_dir, doc, main, lead, evaluation, made) -> list
     written = [p, *fq_plots.write_fq_plots(store, out_dir, evaluation)]
     written.append(write_html(store, out_dir, doc, main, evaluation,
                               plots=[q for q in (*made, *written) if q.suffix == ".png"],
-                              lead=lead))
+                              lead=lead, ranking=ranked))
     return written
