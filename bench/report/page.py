@@ -135,7 +135,10 @@ def write_html(store, out_dir, doc: dict | None = None, summary: Sequence[Block]
         key_figure=None if key is None else _figure(key),
         key_src=None if key is None else key.name,
         conditions=_conditions(doc, meta, evaluation),
-        cases=_case_table(doc, evaluation), fq_notes=_fq_notes(evaluation),
+        cases=_case_table(doc, evaluation),
+        # the LOES-free cross-checks: details of the flying-qualities section, not the verdict
+        fq_notes=[*_fq_notes(evaluation),
+                  *("".join(s.text for s in item) for item in _pitch_lead(evaluation))],
         levels=_level_table(evaluation), no_levels=_no_levels_text(evaluation),
         summary=summary, figures_by_src=figures_by_src,
         figures=[_figure(Path(p), None if judged or Path(p).name not in _FQ_ALT else
@@ -281,7 +284,7 @@ def _fq_verdict(evaluation: list[dict]) -> list[tuple]:
                        for lv, evs in sorted(truth.items(), key=lambda kv: str(kv[0])))
     return [spans(strong("Flying qualities (MIL-STD-1797A 4.2.1.2)"),
                   f": truth LOES {levels}; the median identified LOES has the truth's Level in "
-                  f"{same} of {len(judged)}."), *_pitch_lead(evaluation)]
+                  f"{same} of {len(judged)}.")]
 
 
 def _pitch_lead(evaluation: list[dict]) -> list[tuple]:
