@@ -203,3 +203,34 @@ def test_docs_state_the_f16_n_alpha_and_true_airspeed_the_plant_has():
     speeds = [float(ex.words[ex.words.index("--airspeed") + 1]) for ex in all_examples()
               if "examples/f16_3211.csv" in ex.words and "--airspeed" in ex.words]
     assert speeds and all(abs(v - fc["airspeed_m_s"]) < 0.1 for v in speeds)  # true airspeed
+
+
+# --- tune: where the rest of the table is; a row without a prediction is infeasible ----------
+@pytest.mark.slow
+def test_tune_names_where_the_rest_is_and_refuses_rows_without_a_prediction(tmp_path, capsys,
+                                                                           monkeypatch):
+    from bench.design import tune
+
+    real = tune.predict
+
+    def predict(case, base_dir, prep=None):  # the noise-free fit of the 4 s pulse: no finite
+        pred = real(case, base_dir, prep)      # bias, as when a fit fails
+        if case.input["pulse_s"] == 4.0:
+            pred.bias["zeta"] = float("nan")
+        return pred
+
+    monkeypatch.setattr(tune, "predict", predict)
+    out = tmp_path / "tune"
+    assert main(["tune", str(ROOT / "scenarios" / "f14_3211.toml"), "--vary",
+                 "input.pulse_s=0.25:4.0:0.25", "--mc-seeds", "0", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert f"... 1 more in {out / 'tune.md'}" in text and "JSON document" not in text
+    md = (out / "tune.md").read_text()
+    rows = [ln for ln in md.splitlines() if re.match(r"\| \d+ \|", ln)]
+    assert len(rows) == 16  # every candidate in tune.md
+    row = next(r for r in rows if r.split("|")[2].strip() == "4.0")
+    assert "no: no predicted objective: the noise-free fit gives no finite zeta" in row
+    for r in rows:  # a row without an objective is never feasible
+        cells = [c.strip() for c in r.split("|")]
+        if cells[5] == "-":  # the objective column
+            assert cells[-2].startswith("no: "), r
