@@ -62,7 +62,7 @@ def good_columns():
 
 @pytest.mark.parametrize("mutate,expected", [
     (lambda c: c.pop("y"), "--output 'y': no such column"),
-    (lambda c: c["y"].__setitem__(5, np.nan), "column 'y': NaN or inf at data row 6"),
+    (lambda c: c["y"].__setitem__(5, np.nan), "--output 'y': NaN or inf at t = 0.15625 s"),
     (lambda c: c["t"].__setitem__(slice(200, None), c["t"][200:] + 0.01),
      "column 't': non-uniform sampling"),
     (lambda c: c.update({k: v[:20] for k, v in c.items()}), "20 samples; at least 64"),

@@ -61,7 +61,7 @@ def test_defaults_and_model_file():
 @pytest.mark.parametrize("change,expected", [
     ("[noise]\nlevle = 0.1\n", "s.toml: noise.levle: unknown key (did you mean 'level'?)"),
     ("[noise]\nlevel = 'high'\n", "s.toml: noise.level: must be a number, got 'high'"),
-    ("[noise]\nlevel = -0.1\n", "s.toml: noise.level: must be >= 0, got -0.1"),
+    ("[noise]\nlevel = -0.1\n", "s.toml: noise.level: from 0 to 1.0, got -0.1"),
     ("[identify]\nmethod = 'czt-oem'\n", "identify.method: must be one of czt-eem-oem, fft-ls, "
                                          "cifer-mil, time-oe, got 'czt-oem' (did you mean "
                                          "'czt-eem-oem'?)"),
@@ -82,7 +82,7 @@ def test_missing_fields_and_all_problems_at_once():
     problems = _problems(text + "[noise]\nlevel = -1.0\n")
     assert f"{ROOT / 'scenarios' / 's.toml'}: name: missing (required)" in problems
     joined = "\n".join(problems)
-    assert "noise.level: must be >= 0" in joined
+    assert "noise.level: from 0 to 1.0, got -1.0" in joined
     assert "input.kind: must be one of 3211, doublet, pulse, step, sweep" in joined
     assert "got '3121'" in joined
 
