@@ -71,7 +71,7 @@ def _command(words: tuple[str, ...], tmp: Path) -> list[str]:
     if words[:3] == ("python", "-m", "bench.tools.lateral") and "--seeds" not in words:
         out += ["--seeds", str(SHORTEN["--seeds"])]
     if words[:2] == ("loes-bench", "perf"):
-        out.append("--quick")
+        out += ["--quick", *(() if "--seeds" in words else ("--seeds", str(SHORTEN["--seeds"])))]
     return out
 
 

@@ -566,6 +566,8 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
     comparison = league_blocks(table)
     lead = list(_table2_claims(doc, paper_reference) if layout == "table2" else [])
     lead += headline(table)
+    if lead and few_seeds_caveat(doc.get("seeds")):
+        lead.append(spans(few_seeds_caveat(doc.get("seeds"))))
     ranked = ranking_blocks(table)
     opening = ([Heading(2, "Verdict"), Bullets(tuple(lead))] if lead else []) + ranked
     summary = _summary_blocks(doc, title)
