@@ -379,7 +379,7 @@ def _print_estimate(doc):
     state = "converged" if doc["converged"] else "NOT converged"
     print("record:")
     for line in provenance_lines(doc):
-        print(f"  {line}")
+        print(f"  {line.replace('`', '')}")
     print(f"method {doc['method']}, band {doc['band_rad_s'][0]:g}-{doc['band_rad_s'][1]:g} "
           f"rad/s: {state} ({doc['reason']}), {doc['iterations']} iterations")
     print(f"  {std_error_text(doc).replace('`', '')}")

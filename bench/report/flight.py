@@ -204,7 +204,7 @@ def _source_lines(source: dict) -> list[str]:
         if ch.get("unit"):
             extra += (f"; unit {ch['unit']} ({ch['unit_source']}) converted to "
                       f"{ch['converted_to']}")
-        lines.append(f"{role.capitalize()} {ch['name']!r} (time {ch['time']!r}): "
+        lines.append(f"{role.capitalize()} `{ch['name']}` (time `{ch['time']}`): "
                      f"{ch['samples']} samples at {ch['rate_hz']:.6g} samples/s, "
                      f"{ch['treatment']}{extra}.")
     w = source["window"]
@@ -214,17 +214,19 @@ def _source_lines(source: dict) -> list[str]:
 
 
 def provenance_lines(doc: dict) -> list[str]:
-    """The record's provenance in words, one line each: the file, its columns and samples, where
-    every channel came from and how it was treated (``doc["data"]``, the JSON's ``data``), for
-    the console, ``identify.md`` and ``identify.html`` alike."""
+    """The record's provenance in words, one line each (names in Markdown backticks): the file,
+    its columns and samples, where every channel came from and how it was treated
+    (``doc["data"]``, the JSON's ``data``), for the console, ``identify.md`` and
+    ``identify.html`` alike."""
     data = doc["data"]
     cols = data["columns"]
     output = cols["output"] if isinstance(cols["output"], str) else ", ".join(cols["output"])
-    return [f"File {data['file']}: time {cols['time'] or 'each channel its own'!r}, input "
-            f"{cols['input']!r}, output {output!r}; {data['samples']} samples at "
+    time = f"`{cols['time']}`" if cols["time"] else "each channel its own"
+    return [f"File `{data['file']}`: time {time}, input `{cols['input']}`, output `{output}`; "
+            f"{data['samples']} samples at "
             f"{data['rate_hz']:.6g} samples/s, {data['duration_s']:.6g} s.",
             *_source_lines(data.get("source") or {}),
-            f"Input hold: {data['hold']}; offsets removed: {data['remove_offset']}"
+            f"Input hold: `{data['hold']}`; offsets removed: `{data['remove_offset']}`"
             + ("; the record does not start or end at rest: the identifier modelled its end "
                "transients (end terms)." if doc.get("end_terms") else ".")]
 
@@ -255,12 +257,19 @@ def level_lines(v: dict) -> list[str]:
     return [*format_lines(lu), LEVEL_4]
 
 
+def _with_code(text: str) -> tuple:
+    """Running text from a line with Markdown backticks: the quoted parts as code spans."""
+    parts = text.split("`")
+    return spans(*(code(p) if i % 2 else p for i, p in enumerate(parts) if p))
+
+
 def report_blocks(doc: dict) -> list[Block]:
     """``identify.md`` and ``identify.html`` as report blocks (:mod:`bench.report.blocks`)."""
     data, fit, est, se = doc["data"], doc["fit"], doc["estimate"], doc["std_error"]
     units = {k: q.unit for k, q in QUANTITIES.items() if q.unit}  # of the stored values
     out: list[Block] = [Heading(1, spans("LOES identification of ", code(data["file"]))),
-                        Heading(2, "Record"), Bullets(tuple(provenance_lines(doc))),
+                        Heading(2, "Record"),
+                        Bullets(tuple(_with_code(ln) for ln in provenance_lines(doc))),
                         Heading(2, "Identifier"),
                         Bullets((f"{doc['method']} {_grid_text(doc)}; converged: "
                                  f"{doc['converged']} ({doc['reason']}), {doc['iterations']} "
