@@ -37,9 +37,9 @@ myst_heading_anchors = 3
 # A page may link a report or a source file of the repository (outside docs/), start a section
 # below its title at ###, or name a code block's language Pygments does not know: none of that
 # breaks the page, so none of it fails the build.
-# The capabilities' glob may match nothing on a branch that has none yet.
+# A plot of a report may be linked before its study is regenerated.
 suppress_warnings = ["myst.xref_missing", "myst.header", "misc.highlighting_failure",
-                    "toc.empty_glob"]
+                    "image.not_readable"]
 
 # API reference: numpydoc docstrings, members in source order, no per-class member tables
 autodoc_member_order = "bysource"

@@ -111,7 +111,9 @@ def test_examples_are_found_and_only_console_blocks_hold_commands():
     for path in doc_files():
         for lang, line, body in fenced_blocks(path):
             # a shell block that is not a console block would be an example no test runs
-            assert lang not in ("bash", "sh", "shell", "shell-session"), f"{path}:{line}"
+            assert lang not in ("bash", "sh", "shell", "shell-session"), (
+                f"{path}:{line}: write a runnable command as a ```console block ('$ ' before "
+                "it; tests/test_docs.py runs it), a synopsis with placeholders as ```text")
             if lang != "console":
                 for text in body:
                     assert not text.startswith("$ "), f"{path}:{line}: '$ ' outside console"
