@@ -471,10 +471,29 @@ def report_blocks(store: Store, doc: dict | None = None) -> list:
     """
     doc = doc or result_document(store)
     layout, title, paper_reference = _report_settings(store.meta())
-    comparison = league_blocks(league(store, doc))
+    table = league(store, doc)
+    lead, ranked = _opening(doc, table, layout, paper_reference)
+    comparison = league_blocks(table)
     if layout == "table2":
-        return _table2(doc, title, paper_reference)[0] + comparison
-    return _summary_blocks(doc, title) + comparison
+        blocks = _table2(doc, title, paper_reference)[0]
+        return [blocks[0], *ranked, *blocks[1:], *comparison]
+    summary = _summary_blocks(doc, title)
+    return [summary[0], *_verdict_blocks(lead), *ranked, Heading(2, "Conditions and cases"),
+            *summary[1:], *comparison]
+
+
+def _opening(doc, table, layout, paper_reference) -> tuple[list, list]:
+    """The answer a report opens with: the verdict's items (the paper's claims, the league's
+    headline, a caveat under :data:`bench.report.league.FEW_SEEDS` seeds) and the ranking."""
+    lead = list(_table2_claims(doc, paper_reference) if layout == "table2" else [])
+    lead += headline(table)
+    if lead and few_seeds_caveat(doc.get("seeds")):
+        lead.append(spans(few_seeds_caveat(doc.get("seeds"))))
+    return lead, ranking_blocks(table)
+
+
+def _verdict_blocks(lead) -> list:
+    return [Heading(2, "Verdict"), Bullets(tuple(lead))] if lead else []
 
 
 # --- plots -----------------------------------------------------------------------------------
@@ -564,12 +583,8 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
     written = []
     table = league(store, doc)
     comparison = league_blocks(table)
-    lead = list(_table2_claims(doc, paper_reference) if layout == "table2" else [])
-    lead += headline(table)
-    if lead and few_seeds_caveat(doc.get("seeds")):
-        lead.append(spans(few_seeds_caveat(doc.get("seeds"))))
-    ranked = ranking_blocks(table)
-    opening = ([Heading(2, "Verdict"), Bullets(tuple(lead))] if lead else []) + ranked
+    lead, ranked = _opening(doc, table, layout, paper_reference)
+    opening = _verdict_blocks(lead) + ranked
     summary = _summary_blocks(doc, title)
     main = summary[1:] + comparison  # the details, after the answer
     summary_md = [summary[0], *opening, Heading(2, "Conditions and cases"), *main]
@@ -584,9 +599,10 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
     written.append(out_dir / "summary.csv")
     if layout == "table2":
         main, rows, claims = _table2(doc, title, paper_reference)
-        main = main[1:] + comparison  # its title, the ranking, then the tables
-        (out_dir / "table2.md").write_text(to_markdown([Heading(1, title or "Table 2"), *ranked,
-                                                        *main]))
+        # its title, the ranking, then the tables (report_blocks)
+        (out_dir / "table2.md").write_text(to_markdown([main[0], *ranked, *main[1:],
+                                                        *comparison]))
+        main = main[1:] + comparison
         _write_csv(out_dir / "table2.csv", rows)
         (out_dir / "table2.json").write_text(json.dumps(
             {"schema_version": 1, "scenario": doc["scenario"], "rows": rows, **claims},
