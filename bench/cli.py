@@ -9,6 +9,7 @@ import math
 import os
 import re
 import sys
+import time
 from pathlib import Path
 
 from bench.errors import BenchError
@@ -87,6 +88,7 @@ def cmd_run(args) -> int:
     from bench.study.prepare import prepare_all
     from bench.study.results import result_document
 
+    started = time.perf_counter()  # the command's wall time, truths and reports included
     sc = scenario.load(args.scenario)
     seeds = args.seeds if args.seeds is not None else sc.seeds
     if seeds < 1:
@@ -109,7 +111,9 @@ def cmd_run(args) -> int:
         doc["wall_seconds"] = wall
         _emit_json(doc, out / "results.json")
         written = report.write_report(store, out, doc)
-    _log(f"{sc.name}: done in {wall:.1f} s; report: {', '.join(str(p) for p in written)}")
+    _log(f"{sc.name}: done in {time.perf_counter() - started:.1f} s (the runs {wall:.1f} s; "
+         f"plants, truths, store and reports the rest); report: "
+         f"{', '.join(str(p) for p in written)}")
     if args.json:
         _emit_json(doc, args.json)
     return _run_failures(doc, args.allow_failures)
@@ -376,17 +380,33 @@ def _identify_warnings(doc, settings) -> list[str]:
     if doc.get("refusal") is not None:
         out.append(f"refused by the bench: {doc['refusal']}: {doc['refusal_detail']}")
     if doc.get("form", "q") != "q":
-        return out
+        return out + _form_delay_warnings(doc, settings)
     theta = [doc["estimate"].get(k) for k in loes.PARAMS]
     if None not in theta and not loes.is_stable(theta):
         out.append(f"unstable LOES: {loes.UNSTABLE_REASON}")
     tau = doc["estimate"].get("tau_s")
-    if tau is not None and doc["method"] == "czt-eem-oem" and tau in (0.0, settings.tau_max_s):
+    # time-oe's trust region stays a rounding inside its bounds: within 1 ns is on the bound
+    if tau is not None and doc["method"] in ("czt-eem-oem", "time-oe") and min(
+            abs(tau), abs(tau - settings.tau_max_s)) <= 1e-9:
         out.append(f"tau_s {tau:g} s is on its bound [0, {settings.tau_max_s:g}] (--tau-max): "
                    "the data may want a delay outside it; its standard error means little")
     v = doc.get("verdict")
     if v:
         out += _interval_warnings(doc, v)
+    return out
+
+
+def _form_delay_warnings(doc, settings) -> list[str]:
+    """A form's delay on its bound [0, tau_max] (the q form's: :func:`_identify_warnings`)."""
+    from bench import forms
+
+    out = []
+    for name in forms.get(doc["form"]).delays:
+        tau = doc["estimate"].get(name)
+        if tau is not None and min(abs(tau), abs(tau - settings.tau_max_s)) <= 1e-9:
+            out.append(f"{name} {tau:g} s is on its bound [0, {settings.tau_max_s:g}] "
+                       "(--tau-max): the data may want a delay outside it; its standard error "
+                       "means little")
     return out
 
 
@@ -397,12 +417,21 @@ def _interval_warnings(doc, v) -> list[str]:
 
 
 def _print_estimate(doc):
-    from bench.report.flight import objective_text, other_std_error, std_error_text
+    from bench.report.flight import (
+        level_lines,
+        objective_text,
+        other_std_error,
+        provenance_lines,
+        std_error_text,
+    )
 
     est, se = doc["estimate"], doc["std_error"]
     other = other_std_error(doc)
     state = ("converged" if doc["identifier_converged"] else "NOT converged") + (
         "" if doc["accepted"] else f", refused: {doc['refusal']}")
+    print("record:")
+    for line in provenance_lines(doc):
+        print(f"  {line.replace('`', '')}")
     print(f"method {doc['method']}, band {doc['band_rad_s'][0]:g}-{doc['band_rad_s'][1]:g} "
           f"rad/s: {state} ({doc['reason']}), {doc['iterations']} iterations")
     print(f"  {std_error_text(doc).replace('`', '')}")
@@ -420,6 +449,9 @@ def _print_estimate(doc):
               + (f"; time-domain fit {time_fit:.1f} %" if time_fit is not None else ""))
     elif fit.get("skipped"):
         print(f"fit quality: none ({fit['skipped']})")
+    elif doc.get("form", "q") != "q":
+        print(f"fit quality: none for the form {doc['form']} (the time-domain fit, the J "
+              "against the record's response and --report are the q form's)")
     if doc.get("form", "q") == "q":
         print(f"  {objective_text(doc).replace('`', '')}")
     else:
@@ -438,6 +470,8 @@ def _print_estimate(doc):
             print(f"  CAP {v['cap']:.4g} 1/(g s^2) with n/alpha "
                   f"{v['inputs']['n_alpha_g_per_rad']:.4g} g/rad ({doc.get('n_alpha_source')}); "
                   f"{_cap_limits_text(v['category'], v.get('class'))}")
+        for line in level_lines(v):
+            print(f"  {line}")
     _print_pitch_criteria(doc.get("pitch_criteria"), record=True)
     for w in doc.get("warnings", []):
         print(f"warning: {w}")
@@ -631,6 +665,11 @@ def _level_verdict(zeta, omega, tau, inv_t, n_alpha, airspeed, category, estimat
     from bench.score.stats import STAT_KEYS
 
     try:
+        if n_alpha is None and not (inv_t is not None and inv_t <= 0) and (
+                airspeed is None or inv_t is None):
+            raise _UsageError("--n-alpha must be given (finite and > 0), or --airspeed with "
+                              "1/T_theta2 (--inv-t-theta2, or --estimate FILE): n/alpha = "
+                              "V / (g T_theta2)")
         return compose.pitch_verdict(zeta, omega, tau, inv_t, n_alpha, airspeed, category,
                                      **options)
     except verdict.VerdictInputError as exc:
@@ -661,15 +700,12 @@ MAX_PLAUSIBLE_TAU_S = 2.0
 
 def _add_level_uncertainty(doc, theta, cov, v, airspeed) -> None:
     """Level probabilities of the verdict ``v`` (:func:`bench.score.compose.level_uncertainty`)
-    into ``doc["verdict"]``, and its lines on stderr."""
+    into ``doc["verdict"]`` (printed by :func:`_print_estimate`)."""
     from bench.score.compose import level_uncertainty
-    from bench.score.level_uncertainty import format_lines
 
     per_draw = doc.get("n_alpha_source", "").startswith("airspeed")  # V / (g T_theta2) per draw
     result = level_uncertainty(theta, cov, v, airspeed, per_draw)
     doc["verdict"]["level_uncertainty"] = result
-    for line in format_lines(result) if result else []:
-        _log(f"identify: {line}")
 
 
 # verdict options of one axis only (``--axis``): given on the other axis they are a usage error
@@ -763,7 +799,7 @@ def cmd_verdict(args) -> int:
     _wrong_axis_options(args)
     if args.axis == "lateral":
         return _cmd_verdict_lateral(args)
-    zeta, omega, tau, inv_t = args.zeta, args.omega, args.tau, None
+    zeta, omega, tau, inv_t = args.zeta, args.omega, args.tau, args.inv_t_theta2
     if args.estimate:
         est = _estimate_values(args.estimate)
         zeta, omega, tau = est["zeta"], est["omega_rad_s"], est["tau_s"]
@@ -846,7 +882,7 @@ def cmd_tune(args) -> int:
                equal_energy=args.equal_energy, log=_log, scaling=args.scaling,
                max_q=args.max_q, max_theta=args.max_theta, max_alpha=args.max_alpha,
                max_nz=args.max_nz)
-    table = format_table(doc)
+    table = format_table(doc, more_in=doc["outputs"]["table"])
     print(table, file=sys.stderr if args.json == "-" else sys.stdout)
     if args.json:
         _emit_json(doc, args.json)
@@ -944,8 +980,8 @@ def _export_format(args) -> str:
 
 
 def cmd_compare(args) -> int:
-    from bench.report.blocks import Image, to_markdown
-    from bench.report.league import league, league_blocks
+    from bench.report.blocks import Heading, Image, to_markdown
+    from bench.report.league import league, league_blocks, ranking_blocks
     from bench.study.store import Store
 
     with Store.open_existing(Path(args.results)) as store:
@@ -955,9 +991,14 @@ def cmd_compare(args) -> int:
                           "(identify.method in [matrix])")
     if args.json:
         _emit_json(table, args.json)
-    if args.json != "-":
-        blocks = [b for b in league_blocks(table) if not isinstance(b, Image)]
+    if args.json != "-":  # the answer first; the tables behind it with --full
+        blocks = [Heading(1, f"{table['scenario']}: method comparison"), *ranking_blocks(table)]
+        if args.full:
+            blocks += [b for b in league_blocks(table) if not isinstance(b, Image)]
         sys.stdout.write(to_markdown(blocks))
+        if not args.full:
+            print("\nEvery method's bias, std, RMSE, error-bar ratio and coverage per case, and "
+                  "every difference: loes-bench compare --full (or --json FILE).")
     return 0
 
 
@@ -1260,6 +1301,8 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
     cp = sub.add_parser("compare", help="league table of a study's methods")
     cp.add_argument("results", help="a study folder (or its results.sqlite)")
     cp.add_argument("--json", metavar="FILE|-", help="write the league document ('-': stdout)")
+    cp.add_argument("--full", action="store_true",
+                    help="after the ranking, every method's full table and the differences")
     cp.set_defaults(func=cmd_compare)
 
     ex = sub.add_parser("export", help="a study's runs as CSV or JSON")

@@ -244,6 +244,8 @@ _LOWER = np.concatenate([loes.LOWER, np.full(_N_END, -np.inf)])
 
 
 def _fit(record, theta0, use_ends, max_iter, tau_max_s):
+    """Output error from ``theta0`` within the bounds: ``loes.LOWER`` and the delay at most
+    ``tau_max_s`` (``--tau-max``, as for czt-eem-oem)."""
     cache = {}
 
     def model(x):

@@ -32,7 +32,15 @@ from bench.report.blocks import (
     to_markdown,
 )
 from bench.report.labels import QUANTITIES, case_name
-from bench.report.league import headline, league, league_blocks, write_league_plot
+from bench.report.league import (
+    ERROR_BAR_RANGE,
+    few_seeds_caveat,
+    headline,
+    league,
+    league_blocks,
+    ranking_blocks,
+    write_league_plot,
+)
 from bench.report.plotting import pyplot, save_figure
 from bench.report.runs import acceptance_blocks, write_runs_csv
 from bench.score.stats import std_rel_se
@@ -208,7 +216,9 @@ def _summary_blocks(doc, title) -> list:
                      "the truth's own J (1 = as good a match as the best LOES). End y / slope: the "
                      "clean record's output at its end and its slope x 1 s, in % of its peak "
                      "(bench/rest.py); a * marks a record not at rest (above 0.5 %): "
-                     "frequency-domain fits see leakage from the missing tail."),
+                     "frequency-domain fits see leakage from the missing tail."
+                     + (f" {few_seeds_caveat(doc.get('seeds'))}"
+                        if few_seeds_caveat(doc.get("seeds")) else "")),
            *_errorbar_blocks(doc), *_severity_blocks(doc)]
     infos = [(case_name(c), c.get("plant_info") or {}) for c in doc["cases"]]
     infos = [(label, i) for label, i in infos if i]
@@ -234,8 +244,6 @@ def _rest_text(rest) -> str:
             f"{100 * rest['end_slope_fraction_1s']:.2g}{mark}")
 
 
-ERROR_BAR_RANGE = (0.8, 1.25)  # issue 3: an honest error bar is within this of the scatter
-
 
 def _errorbar_blocks(doc) -> list:
     """Per case and parameter: error-bar ratio, bias in its standard errors, CRLB efficiency;
@@ -248,7 +256,9 @@ def _errorbar_blocks(doc) -> list:
                "Monte Carlo std; e_band = the same with the bound of the record's DFT bins inside "
                "the identifier's band (the information a band-limited fit has to work with; a "
                "zoom transform on a finer grid also sees a little leakage from outside the band, "
-               "so e_band may slightly exceed 1; ", code("bench/score/crlb.py"), ")."))]
+               "so e_band may slightly exceed 1; ", code("bench/score/crlb.py"), ").",
+               *((" " + few_seeds_caveat(doc.get("seeds")),)
+                 if few_seeds_caveat(doc.get("seeds")) else ())))]
     inside = total = 0
     robust_tables, flagged = [], []
     for form, cases in _by_form(doc["cases"]):
@@ -581,10 +591,29 @@ def report_blocks(store: Store, doc: dict | None = None) -> list:
     """
     doc = doc or result_document(store)
     layout, title, paper_reference = _report_settings(store.meta())
-    comparison = league_blocks(league(store, doc))
+    table = league(store, doc)
+    lead, ranked = _opening(doc, table, layout, paper_reference)
+    comparison = league_blocks(table)
     if layout == "table2":
-        return _table2(doc, title, paper_reference)[0] + acceptance_blocks(doc) + comparison
-    return _summary_blocks(doc, title) + acceptance_blocks(doc) + comparison
+        blocks = _table2(doc, title, paper_reference)[0]
+        return [blocks[0], *ranked, *blocks[1:], *acceptance_blocks(doc), *comparison]
+    summary = _summary_blocks(doc, title)
+    return [summary[0], *_verdict_blocks(lead), *ranked, Heading(2, "Conditions and cases"),
+            *summary[1:], *acceptance_blocks(doc), *comparison]
+
+
+def _opening(doc, table, layout, paper_reference) -> tuple[list, list]:
+    """The answer a report opens with: the verdict's items (the paper's claims, the league's
+    headline, a caveat under :data:`bench.report.league.FEW_SEEDS` seeds) and the ranking."""
+    lead = list(_table2_claims(doc, paper_reference) if layout == "table2" else [])
+    lead += headline(table)
+    if lead and few_seeds_caveat(doc.get("seeds")):
+        lead.append(spans(few_seeds_caveat(doc.get("seeds"))))
+    return lead, ranking_blocks(table)
+
+
+def _verdict_blocks(lead) -> list:
+    return [Heading(2, "Verdict"), Bullets(tuple(lead))] if lead else []
 
 
 # --- plots -----------------------------------------------------------------------------------
@@ -680,17 +709,24 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
     from bench.score import fq
 
     evaluation = fq.evaluate_study(store)
-    main = (_summary_blocks(doc, title) + acceptance_blocks(doc) + comparison
-            + lateral_blocks(doc, evaluation))
+    lead, ranked = _opening(doc, table, layout, paper_reference)
+    opening = _verdict_blocks(lead) + ranked
+    summary = _summary_blocks(doc, title)
+    # the details, after the answer
+    main = summary[1:] + acceptance_blocks(doc) + comparison + lateral_blocks(doc, evaluation)
+    summary_md = [summary[0], *opening, Heading(2, "Conditions and cases"), *main]
     p = out_dir / "summary.md"
-    p.write_text(to_markdown(main + level_blocks(evaluation)))  # the HTML has them as tables
+    p.write_text(to_markdown(summary_md + level_blocks(evaluation)))  # the HTML: as tables
     written.append(p)
     _write_csv(out_dir / "summary.csv", _case_rows(doc))
     written += [out_dir / "summary.csv", write_runs_csv(store, out_dir)]
     if layout == "table2":
         main, rows, claims = _table2(doc, title, paper_reference)
-        main = main + acceptance_blocks(doc) + comparison
-        (out_dir / "table2.md").write_text(to_markdown(main))
+        # its title, the ranking, then the tables (report_blocks)
+        (out_dir / "table2.md").write_text(to_markdown([main[0], *ranked, *main[1:],
+                                                        *acceptance_blocks(doc),
+                                                        *comparison]))
+        main = main[1:] + acceptance_blocks(doc) + comparison
         _write_csv(out_dir / "table2.csv", rows)
         write_json(out_dir / "table2.json",
                    {"schema_version": 1, "scenario": doc["scenario"], "rows": rows, **claims})
@@ -698,9 +734,7 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
     written += write_league_plot(table, out_dir)
     written += _time_histories(store, doc, out_dir)
     written += _bode(store, doc, out_dir)
-    lead = list(_table2_claims(doc, paper_reference) if layout == "table2" else [])
-    lead += headline(table)
-    written += _flying_qualities(store, out_dir, doc, main, lead, evaluation, written)
+    written += _flying_qualities(store, out_dir, doc, main, lead, evaluation, written, ranked)
     return written
 
 
@@ -711,7 +745,8 @@ def _table2_claims(doc, paper_reference) -> list:
     return [spans(line) for line in lines]
 
 
-def _flying_qualities(store, out_dir, doc, main, lead, evaluation, made) -> list[Path]:
+def _flying_qualities(store, out_dir, doc, main, lead, evaluation, made, ranked=()
+                      ) -> list[Path]:
     """MIL-STD-1797A verdicts per case (truth and level fractions, ``evaluation``), their charts,
     and the self-contained HTML report of the study, with the ``main`` report blocks as its
     summary and every plot of the run embedded (``made``: the files written before)."""
@@ -723,5 +758,5 @@ def _flying_qualities(store, out_dir, doc, main, lead, evaluation, made) -> list
     written = [p, *fq_plots.write_fq_plots(store, out_dir, evaluation)]
     written.append(write_html(store, out_dir, doc, main, evaluation,
                               plots=[q for q in (*made, *written) if q.suffix == ".png"],
-                              lead=lead))
+                              lead=lead, ranking=ranked))
     return written
