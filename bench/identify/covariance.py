@@ -76,12 +76,23 @@ def _orthonormal(directions):
     return q, r_fac
 
 
-def local_variance(e, w_perp, omega_rad_s, record_s, half_width_bins=HALF_WIDTH_BINS):
+def _kernel_product(x, factor, kernel):
+    """``x^T K x`` through the factor ``W`` or ``K`` itself."""
+    if kernel is None:
+        wx = factor.T @ x
+        return wx.T @ wx
+    return x.T @ (kernel @ x)
+
+
+def local_variance(e, rows, omega_rad_s, record_s, half_width_bins=HALF_WIDTH_BINS):
     """``s(w)^2 dt^2`` at each grid point (module docstring) from the cleared residual ``e``
-    (``2m``) and ``(I - H) W`` (``2m x rank``); NaN where a window holds no degrees of freedom."""
+    (``2m``) and the diagonal ``rows`` of ``(I - H) K (I - H)`` (``2m``), or ``(I - H) W``
+    (``2m x rank``) whose rows' squared norms it is; NaN where a window holds no degrees of
+    freedom."""
     m = len(omega_rad_s)
     num = e[:m] ** 2 + e[m:] ** 2
-    rows = np.einsum("ij,ij->i", w_perp, w_perp)
+    if np.ndim(rows) == 2:
+        rows = np.einsum("ij,ij->i", rows, rows)
     den = rows[:m] + rows[m:]
     half = half_width_bins * 2.0 * np.pi / record_s
     # boxcar over the grid points within +- half: cumulative sums between sorted bounds
@@ -95,7 +106,7 @@ def local_variance(e, w_perp, omega_rad_s, record_s, half_width_bins=HALF_WIDTH_
 
 
 def covariances(jac, resid, factor, omega_rad_s, record_s, nuisance=None,
-                half_width_bins=HALF_WIDTH_BINS):
+                half_width_bins=HALF_WIDTH_BINS, kernel=None):
     """White and coloured covariances of a grid fit (module docstring).
 
     Parameters
@@ -110,6 +121,10 @@ def covariances(jac, resid, factor, omega_rad_s, record_s, nuisance=None,
         Record length ``T`` (the DFT bin is ``2 pi / T``).
     nuisance : ndarray, optional
         Further directions (``2m x q``) the residual is cleared of.
+    kernel : ndarray, optional
+        ``K`` itself (``2m x 2m``) in place of ``factor`` (None then): the same figures to
+        rounding, every product with ``K`` taken directly, without factoring it (a streaming
+        fit, whose ``K`` changes with every update).
 
     Returns
     -------
@@ -125,14 +140,19 @@ def covariances(jac, resid, factor, omega_rad_s, record_s, nuisance=None,
     r11_inv = np.triu(r11_inv)
     a_inv = r11_inv @ r11_inv.T
     e = resid - q @ (q.T @ resid)
-    w_perp = factor - q @ (q.T @ factor)
-    dof = float(np.vdot(w_perp, w_perp))               # tr((I-H) K (I-H)) = tr K - tr(H K)
+    if kernel is None:
+        w_perp = factor - q @ (q.T @ factor)
+        dof = float(np.vdot(w_perp, w_perp))           # tr((I-H) K (I-H)) = tr K - tr(H K)
+        rows = np.einsum("ij,ij->i", w_perp, w_perp)   # diag((I-H) K (I-H))
+    else:
+        kq = kernel @ q
+        dof = float(np.trace(kernel) - np.vdot(q, kq))
+        rows = kernel.diagonal() - 2.0 * np.einsum("ij,ij->i", q, kq) + np.einsum(
+            "ij,ij->i", q @ (q.T @ kq), q)
     var_white = float(e @ e) / dof if dof > 0 else float("nan")
-    var_local = local_variance(e, w_perp, omega_rad_s, record_s, half_width_bins)
-    wj = factor.T @ jac
-    cov_white = var_white * (a_inv @ (wj.T @ wj) @ a_inv)
+    var_local = local_variance(e, rows, omega_rad_s, record_s, half_width_bins)
+    cov_white = var_white * (a_inv @ _kernel_product(jac, factor, kernel) @ a_inv)
     d = np.sqrt(np.concatenate([var_local, var_local]))
-    wdj = factor.T @ (d[:, None] * jac)
-    cov_coloured = a_inv @ (wdj.T @ wdj) @ a_inv
+    cov_coloured = a_inv @ _kernel_product(d[:, None] * jac, factor, kernel) @ a_inv
     return {"cov_white": cov_white, "cov_coloured": cov_coloured, "var_white": var_white,
             "var_local": var_local, "dof": dof}

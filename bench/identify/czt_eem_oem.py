@@ -54,8 +54,8 @@ from bench.identify import covariance as colcov
 from bench.identify.base import END_TERMS, Estimate, Settings, record_transforms, uniform_grid
 from bench.record import Record
 
-__all__ = ["identify", "eem", "initial_values", "oem", "covariance", "noise_kernel",
-           "noise_kernel_factor", "needs_end_terms", "end_columns"]
+__all__ = ["identify", "fit_transforms", "eem", "initial_values", "oem", "covariance",
+           "noise_kernel", "noise_kernel_factor", "needs_end_terms", "end_columns"]
 
 NAME = "czt-eem-oem"
 FORMS = forms.NAMES
@@ -440,24 +440,41 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
     if settings.form != forms.DEFAULT_FORM or record.n_outputs != 1:
         return identify_form(record, settings, forms.get(settings.form))
     omega = uniform_grid(settings.band_rad_s, settings.points)
-    u, y = record_transforms(record, omega)
+    return fit_transforms(record, settings, omega, *record_transforms(record, omega))
+
+
+def fit_transforms(record: Record, settings: Settings, omega, u, y, theta0=None,
+                   kernel=None) -> Estimate:
+    """Steps 2 and 3 of the ``q`` form on given transforms ``u, y`` of ``record`` on the grid
+    ``omega`` (:func:`identify` is this on :func:`record_transforms`); a streaming fit
+    (:mod:`bench.identify.streaming`) passes running transforms, its previous ``theta0`` (the
+    equation-error step is then skipped: a warm start) and the noise ``kernel``
+    (:func:`noise_kernel`) instead of its factor."""
     use_ends = settings.end_terms == "on" or (settings.end_terms == "auto"
                                               and needs_end_terms(record))
     t_end = record.dt * (len(record.time_s) - 1) if use_ends else None
-    tau_grid = np.arange(0.0, settings.tau_max_s + _TAU_STEP_S / 2, _TAU_STEP_S)
-    theta0 = initial_values(u, y, omega, tau_grid, t_end, settings.band_rad_s)
+    warm = theta0 is not None
+    if warm:  # the previous end terms where it had them, else none yet
+        theta0 = np.concatenate([theta0, np.zeros(9 - len(theta0))]) if use_ends else theta0[:5]
+    else:
+        tau_grid = np.arange(0.0, settings.tau_max_s + _TAU_STEP_S / 2, _TAU_STEP_S)
+        theta0 = initial_values(u, y, omega, tau_grid, t_end, settings.band_rad_s)
     theta, jac, resid, iters, converged, reason, on_bound = oem(
         u, y, omega, theta0, t_end, max_iter=settings.max_iter, tau_max_s=settings.tau_max_s)
     if not loes.is_stable(theta0) and not converged:
         reason = f"{reason}; the equation-error step found no stable LOES at any delay"
     n = len(record.outputs)
     kind = colcov.choice(settings)   # bench.identify.covariance: white and coloured bounds
-    cv = colcov.covariances(_stack(jac), _stack(resid), noise_kernel_factor(n, record.dt, omega),
-                            omega, n * record.dt, _mismatch_directions(omega, u, jac.shape[1]))
+    cv = colcov.covariances(_stack(jac), _stack(resid),
+                            None if kernel is not None else noise_kernel_factor(n, record.dt,
+                                                                                omega),
+                            omega, n * record.dt, _mismatch_directions(omega, u, jac.shape[1]),
+                            kernel=kernel)
     cov, sigma = cv[f"cov_{kind}"], float(np.sqrt(cv["var_white"]) / record.dt)
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     cost = 0.5 * float(np.vdot(resid, resid).real)
-    extra = {"eem": dict(zip(loes.PARAMS, (float(x) for x in theta0[:5]), strict=True)),
+    extra = {"eem": (None if warm else
+                     dict(zip(loes.PARAMS, (float(x) for x in theta0[:5]), strict=True))),
              "end_terms": bool(use_ends), "tau_on_bound": bool(on_bound),
              "noise_std_estimate": sigma, "grid_points": len(omega),
              "grid": "uniform", "hold": record.hold, "covariance": colcov.label(kind),
