@@ -138,6 +138,14 @@ def cmd_identify(args) -> int:
     return 1 if failed and not args.allow_failed else 0
 
 
+def cmd_watch(args) -> int:
+    from bench.stream import command
+
+    command.check_options(args)
+    settings = _identify_settings(args)
+    return command.run(args, settings, None if args.data == "-" else _identify_records(args)[0])
+
+
 def _identify_records(args):
     """The data-reading part of ``identify``: one record per window, offsets removed."""
     from bench.record import remove_offsets
@@ -1017,6 +1025,24 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
         _add_setting_options(i)
     i.set_defaults(func=cmd_identify)
 
+    wa = sub.add_parser("watch", parents=[i], add_help=False, conflict_handler="resolve",
+                        help="identify while the record grows: the LOES, its error bars, its "
+                             "Level and the stop rule every update (DATA '-': CSV on stdin)")
+    wa.add_argument("--speed", default="1", metavar="X|max",
+                    help="replay at X times real time, or max: as fast as it goes")
+    wa.add_argument("--every", type=float, metavar="S", help="update interval, s (default 0.5)")
+    wa.add_argument("--target", action="append", metavar="QTY=SE",
+                    help="stop rule: standard error target, e.g. zeta=0.03, omega_rad_s=5%% "
+                         "(repeat; default: from the category's Level boundaries)")
+    wa.add_argument("--level-probability", type=float, metavar="P",
+                    help="stop rule with --category: the Level at the estimate at least this "
+                         "probable (default 0.95)")
+    wa.add_argument("--stable", type=int, metavar="N",
+                    help="stop rule: the estimate within 1 se over the last N updates (default 4)")
+    wa.add_argument("--draws", type=int, metavar="N",
+                    help="Level Monte Carlo draws per update (default 200)")
+    wa.set_defaults(func=cmd_watch)
+
     t = sub.add_parser("truth", help="the LOES truth of a scenario's plant(s)")
     t.add_argument("scenario")
     t.add_argument("--json", metavar="FILE|-")
@@ -1259,7 +1285,7 @@ def main(argv=None) -> int:
         _single_threaded_blas()
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     command = next((a for a in argv if not a.startswith("-")), None)
-    args = _parser(with_settings=command == "identify").parse_args(argv)
+    args = _parser(with_settings=command in ("identify", "watch")).parse_args(argv)
     try:
         for attr, option in (("json", "--json"), ("to", "--to")):
             _check_output(getattr(args, attr, None), option)

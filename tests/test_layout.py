@@ -34,7 +34,7 @@ STAGES = {
     "study": ("bench.study",),
     "report": ("bench.report",),
     # what a user runs: the command line, the design tools, the developer tools
-    "front": ("bench.design", "bench.cli", "bench.__main__", "bench.tools"),
+    "front": ("bench.design", "bench.cli", "bench.__main__", "bench.tools", "bench.stream"),
 }
 
 # Imports from a later stage that the design asks for, each with its reason. An entry no

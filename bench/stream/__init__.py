@@ -1,0 +1,1 @@
+"""Identification while the record grows: the ``watch`` loop and its stop rule."""
