@@ -32,3 +32,14 @@ def test_targets_in_the_table():
     assert "| cifer-mil | 5.10 | 6.00 | 3 | <= 5 ms median: NOT met |" in md
     assert "| time-oe | 20.00 | 30.00 | 3 | <= 20 ms median: met |" in md  # the limit itself
     assert "| fft-ls | 1.00 | 1.00 | 3 | none |" in md
+
+
+def test_watch_section_states_each_target():
+    w = {"rate_hz": 50.0, "updates": 60, "samples": 1500, "level_draws": 200,
+         "update_cpu_median_ms": 8.7, "update_median_ms": 20.4, "update_p90_ms": 28.1,
+         "sample_median_us": 61.0, "realtime_factor_cpu": 45.9, "realtime_factor": 19.5}
+    md = "\n".join(perf._watch_lines(w))
+    assert "| 8.70 | <= 10: met |" in md
+    assert "| per sample, median wall us | 61.0 | <= 50: NOT met |" in md
+    assert "| 45.9x | >= 30: met |" in md
+    assert perf._watch_lines(None) == []

@@ -192,3 +192,13 @@ def test_watch_on_the_sidpac_record_ends_at_identify(capsys):
                                                    1e-3 * batch["std_error"][k]), k
     np.testing.assert_allclose([last["std_error"][k] for k in batch["std_error"]],
                                list(batch["std_error"].values()), rtol=1e-6)
+
+
+def test_timing_counts_every_update_and_sample():
+    from bench.stream.confidence import timing
+
+    rec = _loes_record(duration_s=5.0)
+    t = timing(rec, SETTINGS, every_s=0.5)
+    assert t["samples"] == 250 and t["updates"] == 10 and not t["levels"]
+    assert t["realtime_factor"] == pytest.approx(rec.duration_s / t["wall_s"])
+    assert 0 < t["sample_median_us"] and 0 < t["update_cpu_median_ms"]

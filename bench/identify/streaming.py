@@ -144,20 +144,32 @@ class NoiseKernel:
 
     def __init__(self, omega_rad_s, dt: float):
         w = np.asarray(omega_rad_s, dtype=float)
-        self.omega_rad_s, self.dt = w, float(dt)
+        self.omega_rad_s, self.dt, m = w, float(dt), len(w)
         zm = np.exp(1j * (w[:, None] - w[None, :]) * dt) - 1.0
         zp = np.exp(1j * (w[:, None] + w[None, :]) * dt) - 1.0
-        self._near_m = np.abs(zm) < 1e-12       # x = 0: the sum is n
-        self._near_p = np.abs(zp) < 1e-12
-        self._inv_m = 1.0 / np.where(self._near_m, 1.0, zm)
-        self._inv_p = 1.0 / np.where(self._near_p, 1.0, zp)
+        self._near_m = np.nonzero(np.abs(zm) < 1e-12)   # x = 0: the sum is n
+        self._near_p = np.nonzero(np.abs(zp) < 1e-12)
+        zm[self._near_m] = 1.0
+        zp[self._near_p] = 1.0
+        self._inv_m, self._inv_p = 1.0 / zm, 1.0 / zp
+        self._k = np.empty((2 * m, 2 * m))
 
     def at(self, n_samples: int) -> np.ndarray:
-        """``K`` of ``n_samples`` (``2m x 2m``, rows ``[Re; Im]``)."""
+        """``K`` of ``n_samples`` (``2m x 2m``, rows ``[Re; Im]``; the same array, overwritten,
+        at the next call)."""
+        m, k = len(self.omega_rad_s), self._k
         p = np.exp(1j * self.omega_rad_s * (n_samples * self.dt))
-        dm = np.where(self._near_m, n_samples, (np.outer(p, p.conj()) - 1.0) * self._inv_m)
-        dp = np.where(self._near_p, n_samples, (np.outer(p, p) - 1.0) * self._inv_p)
-        c_rr = 0.5 * (dm.real + dp.real)
-        c_ii = 0.5 * (dm.real - dp.real)
-        c_ri = -0.5 * (dp.imag - dm.imag)        # D(w_j - w_i) = conj(D(w_i - w_j))
-        return np.block([[c_rr, c_ri], [c_ri.T, c_ii]])
+        dm = np.outer(p, p.conj())
+        dm -= 1.0
+        dm *= self._inv_m
+        dm[self._near_m] = n_samples
+        dp = np.outer(p, p)
+        dp -= 1.0
+        dp *= self._inv_p
+        dp[self._near_p] = n_samples
+        np.add(dm.real, dp.real, out=k[:m, :m])
+        np.subtract(dm.real, dp.real, out=k[m:, m:])
+        np.subtract(dm.imag, dp.imag, out=k[:m, m:])   # D(w_j - w_i) = conj(D(w_i - w_j))
+        k[:2 * m] *= 0.5
+        k[m:, :m] = k[:m, m:].T
+        return k

@@ -5,6 +5,7 @@ spread reported."""
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import statistics
 import tempfile
@@ -22,7 +23,7 @@ from bench.study import harness
 from bench.study.prepare import prepare
 from bench.study.store import Store
 
-__all__ = ["run_perf", "IDENTIFY_TARGETS_MS"]
+__all__ = ["run_perf", "IDENTIFY_TARGETS_MS", "WATCH_TARGETS"]
 
 ROOT = Path(__file__).resolve().parents[2]
 # median ms per identification on the perf record (F-14 3-2-1-1, 10 % noise) each method must
@@ -50,6 +51,30 @@ def _identify_ms(n_runs: int) -> dict:
         out[name] = {"median_ms": statistics.median(times),
                      "p90_ms": float(np.percentile(times, 90)), "runs": n_runs}
     return out
+
+
+# watch (bench.stream): per update (re-fit, covariance, Level and probabilities, stop rule),
+# per sample, and the whole loop against real time, on one core (issue #29)
+WATCH_TARGETS = {"update_cpu_median_ms": 10.0, "sample_median_us": 50.0,
+                 "realtime_factor_cpu": 30.0}
+
+
+def _watch_timing() -> dict:
+    """The watch loop on the perf record (F-14 3-2-1-1, 10 % noise, run 0) sampled at 50 Hz,
+    an update every 0.5 s, Levels at the plant's flight condition."""
+    from bench.stream.confidence import flight_condition_of, timing
+
+    path = ROOT / "scenarios" / "f14_3211.toml"
+    text = path.read_text()
+    sc = scenario.loads(text.replace("rate_hz = 32.0", "rate_hz = 50.0"), path)
+    case = next(c for c in sc.cases if c.params["noise.level"] == 0.1
+                and c.identify["method"] == "czt-eem-oem")
+    prep = prepare(case, sc.base_dir)
+    u, y = add_noise(run_rng(sc.seed, case.record_key, 0), prep.clean.inputs,
+                     prep.clean.outputs, 0.1)
+    settings = dataclasses.replace(case.settings, end_terms="auto")
+    return timing(Record(prep.time_s, u, y, prep.clean.hold), settings,
+                  flight_condition=flight_condition_of(prep.plant))
 
 
 def _study_seconds(path, seeds: int, workers: int, tmp: Path, store_runs=True) -> float:
@@ -147,6 +172,7 @@ def run_perf(out_path: Path, seeds: int = 100, quick: bool = False) -> dict:
     table2 = ROOT / "scenarios" / "table2.toml"
     try:
         ident = _identify_ms(50 if quick else 300)
+        watch = _watch_timing()
         serial = _study_seconds(table2, seeds, 1, tmp)
         parallel = _study_seconds(table2, seeds, 2, tmp)
         turbulent = _study_seconds(_in_turbulence(table2), seeds, 2, tmp)
@@ -169,6 +195,7 @@ def run_perf(out_path: Path, seeds: int = 100, quick: bool = False) -> dict:
         "turbulence": {"run_cost": turb_cost, "table2_parallel2_s": turbulent,
                        "table2_ratio_to_calm": turbulent / parallel},
         "plants": plants,
+        "watch": watch,
     }
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(_markdown(res))
@@ -200,6 +227,7 @@ def _markdown(r) -> str:
               f"{t2['store_overhead']:+.1%} | <= 5 % |",
               f"| resume of a study 90 % done (f14_3211) | {r['resume']['resume_90pct_done_s']:.2f}"
               f" s (full study {r['resume']['full_s']:.2f} s) | |"]
+    lines += _watch_lines(r.get("watch"))
     tu = r.get("turbulence")
     if tu is not None:  # not measured by a partial run
         lines += ["", "## Turbulence: per-run cost (moderate, Dryden; `run_one`, 10 % noise, "
@@ -230,3 +258,30 @@ def _markdown(r) -> str:
         lines += [f"- {k}: {v:.4g}" if isinstance(v, float) else f"- {k}: {v}"
                   for k, v in d.items()]
     return "\n".join(lines) + "\n"
+
+
+def _watch_lines(w) -> list[str]:
+    """The watch section (none where a partial run did not measure it)."""
+    if w is None:
+        return []
+
+    def met(key, value, fmt, better="<="):
+        limit = WATCH_TARGETS[key]
+        ok = value <= limit if better == "<=" else value >= limit
+        return f"| {fmt.format(value)} | {better} {limit:g}: {'met' if ok else 'NOT met'} |"
+
+    return ["", f"## watch: streaming identification, F-14 3-2-1-1 at {w['rate_hz']:.0f} Hz, an "
+            f"update every 0.5 s ({w['updates']} updates, {w['samples']} samples, Levels with "
+            f"{w['level_draws']} draws)", "",
+            "CPU time of this process (one core; the wall figures carry the other processes' "
+            "load).", "",
+            "| figure | value | target |", "|---|---|---|",
+            "| per update, median CPU ms (re-fit, covariance, Level and probabilities) "
+            + met("update_cpu_median_ms", w["update_cpu_median_ms"], "{:.2f}"),
+            f"| per update, median / p90 wall ms | {w['update_median_ms']:.2f} / "
+            f"{w['update_p90_ms']:.2f} | |",
+            "| per sample, median wall us " + met("sample_median_us", w["sample_median_us"],
+                                                 "{:.1f}"),
+            "| real time / CPU time of the whole loop "
+            + met("realtime_factor_cpu", w["realtime_factor_cpu"], "{:.1f}x", ">="),
+            f"| real time / wall time | {w['realtime_factor']:.1f}x | |"]
