@@ -21,12 +21,12 @@ from bench.identify import czt_eem_oem
 from bench.identify.base import Settings
 from bench.noise import add_noise, run_rng
 from bench.record import Record
-from bench.stream.stop import Z95, StopRule
+from bench.stream.stop import Z95, StopRule, default_targets
 from bench.stream.watch import Watch
 
 __all__ = ["timing", "time_to_confidence", "flight_condition_of", "COVERED"]
 
-COVERED = ("zeta", "omega_rad_s", "tau_s")
+COVERED = tuple(default_targets())  # the quantities the default stop rule judges
 
 
 def flight_condition_of(plant) -> dict | None:
