@@ -5,7 +5,8 @@ sample by sample (:func:`bench.stream.confidence.time_to_confidence`): the secon
 manoeuvre until the stop rule fires (default targets of the plant's category, no Level
 probability, stable over 4 updates of 0.5 s), how many runs never fire, and the coverage of
 the noise-free estimate of the same record length by each 95 % interval at the moment it
-fires. Seeds are the scenario's (``seed``, :func:`bench.noise.run_rng`).
+fires. Seeds are the scenario's (``seed``, :func:`bench.noise.run_rng`). Run it with
+``OPENBLAS_NUM_THREADS=1`` (as ``loes-bench`` sets for itself): the fits are small linear algebra.
 """
 
 from __future__ import annotations
@@ -82,12 +83,17 @@ def main(argv=None) -> int:
         print(f"time_to_confidence: --seeds: must be at least 1, got {args.seeds}",
               file=sys.stderr)
         return 2
-    rows = run(args.seeds, tuple(args.scenario or SCENARIOS),
-               progress=lambda r: print(f"{r['scenario']} {r['noise_level']:.0%}: fired "
-                                        f"{r['fired']}/{r['runs']} in {r['wall_s']:.0f} s",
-                                        file=sys.stderr))
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(markdown(rows, args.seeds))
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    done = []
+
+    def progress(row):  # the report so far after every row: a long study keeps what it has
+        done.append(row)
+        out.write_text(markdown(done, args.seeds))
+        print(f"{row['scenario']} {row['noise_level']:.0%}: fired {row['fired']}/{row['runs']} "
+              f"in {row['wall_s']:.0f} s", file=sys.stderr)
+
+    run(args.seeds, tuple(args.scenario or SCENARIOS), progress=progress)
     return 0
 
 
