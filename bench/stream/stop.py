@@ -6,7 +6,9 @@
 2. with a flight condition (a category), the overall Level at the estimate has at least the
    probability ``level_probability`` (:func:`bench.score.level_uncertainty.level_probabilities`);
 3. the estimate has been stable: over the last ``stable_updates`` updates every chosen quantity
-   stayed within ``stable_se`` of its latest standard error (max minus min).
+   stayed within ``stable_se`` times its latest standard error, or within its target where that
+   is larger (max minus min: a noise-free record's tiny standard errors do not ask the estimate
+   to stand still to rounding while the record grows).
 
 Default targets come from the flying-qualities boundaries (:func:`default_targets`): the 95 %
 interval of each of zeta, omega_sp and tau no wider than the narrowest band between two adjacent
@@ -134,11 +136,11 @@ class StopRule:
                                    f"{self.stable_updates} updates")
         moved = [k for k in self.targets
                  if (max(h[k] for h in self._history) - min(h[k] for h in self._history))
-                 > self.stable_se * std_error[k]]
+                 > max(self.stable_se * std_error[k], self.target_of(k, estimate))]
         if moved:
             return Decision(False, f"not stable over the last {self.stable_updates} updates: "
                                    f"{', '.join(moved)} moved by more than "
-                                   f"{self.stable_se:g} se")
+                                   f"{self.stable_se:g} se (or its target)")
         said = ", ".join(f"se {k} {std_error[k]:.3g} <= {self.target_of(k, estimate):.3g}"
                          for k in self.targets)
         level_text = ("" if self.level_probability is None else
