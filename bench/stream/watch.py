@@ -278,8 +278,7 @@ class _Checked:
         self.stopped = True
 
 
-_SHOWN = (("zeta", "zeta", "{:.3f}", ""), ("omega_rad_s", "omega", "{:.3f}", " rad/s"),
-          ("tau_s", "tau", "{:.3f}", " s"))
+_SHOWN = (("zeta", "zeta", ""), ("omega_rad_s", "omega", " rad/s"), ("tau_s", "tau", " s"))
 
 
 def format_line(update: Update, rule: StopRule | None = None) -> str:
@@ -289,10 +288,10 @@ def format_line(update: Update, rule: StopRule | None = None) -> str:
     if update.estimate is None:
         return f"{head}  no estimate: {update.reason}"
     parts = []
-    for key, label, fmt, unit in _SHOWN:
+    for key, label, unit in _SHOWN:
         v, se = update.estimate.get(key), (update.std_error or {}).get(key)
-        value = "nan" if v is None else fmt.format(v)
-        err = "nan" if se is None else fmt.format(se)
+        value = "nan" if v is None else f"{v:.4g}"
+        err = "nan" if se is None else f"{se:.2g}"
         parts.append(f"{label} {value} +- {err}{unit}")
     if update.level is not None:
         p = update.level_probabilities["overall"][str(update.level)]
