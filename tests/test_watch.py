@@ -202,3 +202,23 @@ def test_timing_counts_every_update_and_sample():
     assert t["samples"] == 250 and t["updates"] == 10 and not t["levels"]
     assert t["realtime_factor"] == pytest.approx(rec.duration_s / t["wall_s"])
     assert 0 < t["sample_median_us"] and 0 < t["update_cpu_median_ms"]
+
+
+def test_time_to_confidence_counts_fired_and_never_and_coverage():
+    from types import SimpleNamespace
+
+    from bench.stream.confidence import COVERED, time_to_confidence
+
+    clean = _loes_record(noise=0.0, duration_s=12.0)
+    case = SimpleNamespace(noise={"level": 0.05}, record_key="synthetic")
+    prep = SimpleNamespace(case=case, time_s=clean.time_s, clean=clean)
+    loose = {q: (0.2, True) for q in COVERED}      # 20 % of each: fires within the record
+    res = time_to_confidence(prep, SETTINGS, 3, 11, rule_factory=lambda: stop.StopRule(loose))
+    assert res["runs"] == 3 and res["fired"] + res["never"] == 3 and res["fired"] >= 1
+    assert all(0 < s <= clean.duration_s for s in res["seconds"])
+    assert all(0.0 <= res["coverage"][q] <= 1.0 for q in COVERED)
+    never = time_to_confidence(prep, SETTINGS, 2, 11, rule_factory=lambda: stop.StopRule(
+        {"zeta": (1e-9, False)}))
+    assert never["fired"] == 0 and never["never"] == 2 and never["coverage"]["zeta"] is None
+    again = time_to_confidence(prep, SETTINGS, 3, 11, rule_factory=lambda: stop.StopRule(loose))
+    assert again == res                             # seeded: the same numbers bit for bit

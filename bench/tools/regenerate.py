@@ -51,6 +51,8 @@ def steps() -> dict[str, list[list[str]]]:
     out["inputs"] = [[sys.executable, "-m", "bench.design.input_study",
                       "scenarios/studies/inputs_f14.toml", "scenarios/studies/inputs_f16.toml"]]
     out["tune"] = _tune()
+    out["time_to_confidence"] = [[sys.executable, "-m", "bench.tools.time_to_confidence",
+                                  "--seeds", "200", "--out", "reports/time_to_confidence.md"]]
     out["perf"] = [[*_CLI, "perf", "--out", "reports/perf.md"]]
     return out
 
