@@ -222,3 +222,16 @@ def test_time_to_confidence_counts_fired_and_never_and_coverage():
     assert never["fired"] == 0 and never["never"] == 2 and never["coverage"]["zeta"] is None
     again = time_to_confidence(prep, SETTINGS, 3, 11, rule_factory=lambda: stop.StopRule(loose))
     assert again == res                             # seeded: the same numbers bit for bit
+
+
+def test_coverage_at_end_is_a_share_of_the_runs():
+    from types import SimpleNamespace
+
+    from bench.stream.confidence import COVERED, coverage_at_end
+
+    clean = _loes_record(noise=0.0, duration_s=12.0)
+    prep = SimpleNamespace(case=SimpleNamespace(noise={"level": 0.05}, record_key="synthetic"),
+                           time_s=clean.time_s, clean=clean)
+    res = coverage_at_end(prep, SETTINGS, 4, 11)
+    assert res["runs"] == 4
+    assert all(res["coverage"][q] in (0.0, 0.25, 0.5, 0.75, 1.0) for q in COVERED)

@@ -24,7 +24,7 @@ from bench.record import Record
 from bench.stream.stop import Z95, StopRule, default_targets
 from bench.stream.watch import Watch
 
-__all__ = ["timing", "time_to_confidence", "flight_condition_of", "COVERED"]
+__all__ = ["timing", "time_to_confidence", "coverage_at_end", "flight_condition_of", "COVERED"]
 
 COVERED = tuple(default_targets())  # the quantities the default stop rule judges
 
@@ -114,3 +114,23 @@ def time_to_confidence(prep, settings: Settings, seeds: int, study_seed: int, *,
             "median_s": statistics.median(seconds) if seconds else None,
             "p90_s": float(np.percentile(seconds, 90)) if seconds else None,
             "coverage": coverage, "noise_level": level}
+
+
+def coverage_at_end(prep, settings: Settings, seeds: int, study_seed: int) -> dict:
+    """The same runs as :func:`time_to_confidence`, each identified once on its whole record
+    (batch czt-eem-oem): the share whose 95 % interval of each quantity covers the noise-free
+    estimate of the whole record. Beside the stop rule's coverage it tells a miscalibrated
+    standard error from the optional-stopping bias of a rule that fires when the standard
+    error happens to be small."""
+    case = prep.case
+    level = float(case.noise["level"])
+    clean = Record(prep.time_s, prep.clean.inputs, prep.clean.outputs, prep.clean.hold)
+    truth = czt_eem_oem.identify(clean, settings).params
+    hits = {q: [] for q in COVERED}
+    for k in range(seeds):
+        u, y = add_noise(run_rng(study_seed, case.record_key, k), prep.clean.inputs,
+                         prep.clean.outputs, level)
+        est = czt_eem_oem.identify(Record(prep.time_s, u, y, clean.hold), settings)
+        for q in COVERED:
+            hits[q].append(abs(est.params[q] - truth[q]) <= Z95 * est.std_error[q])
+    return {"runs": seeds, "coverage": {q: float(np.mean(h)) for q, h in hits.items()}}

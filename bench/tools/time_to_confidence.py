@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from bench import scenario
-from bench.stream.confidence import COVERED, time_to_confidence
+from bench.stream.confidence import COVERED, coverage_at_end, time_to_confidence
 from bench.stream.stop import StopRule, default_targets
 from bench.study.prepare import prepare
 
@@ -29,8 +29,10 @@ SCENARIOS = ("f14_3211.toml", "f14_sweep.toml", "f16_3211.toml", "f16_sweep.toml
 NOISE_LEVELS = (0.1, 0.2)
 
 
-def run(seeds: int, scenarios=SCENARIOS, levels=NOISE_LEVELS, progress=None) -> list[dict]:
-    """One row per scenario and noise level (module docstring)."""
+def run(seeds: int, scenarios=SCENARIOS, levels=NOISE_LEVELS, progress=None,
+        end_coverage=False) -> list[dict]:
+    """One row per scenario and noise level (module docstring); ``end_coverage``: the same runs'
+    coverage on the whole record instead (:func:`bench.stream.confidence.coverage_at_end`)."""
     rows = []
     for name in scenarios:
         sc = scenario.load(ROOT / "scenarios" / name)
@@ -42,6 +44,13 @@ def run(seeds: int, scenarios=SCENARIOS, levels=NOISE_LEVELS, progress=None) -> 
             category = prep.plant.flight_condition.category or "A"
             targets = default_targets(category)
             t0 = time.perf_counter()
+            if end_coverage:
+                res = coverage_at_end(prep, settings, seeds, sc.seed)
+                rows.append({"scenario": name, "input": case.input["kind"], "noise_level": level,
+                             "wall_s": time.perf_counter() - t0, **res})
+                if progress:
+                    progress(rows[-1])
+                continue
             res = time_to_confidence(prep, settings, seeds, sc.seed,
                                      rule_factory=lambda t=targets: StopRule(t))
             rows.append({"scenario": name, "input": case.input["kind"], "category": category,
@@ -49,6 +58,19 @@ def run(seeds: int, scenarios=SCENARIOS, levels=NOISE_LEVELS, progress=None) -> 
             if progress:
                 progress(rows[-1])
     return rows
+
+
+def end_markdown(rows: list[dict], seeds: int) -> str:
+    """The whole-record coverage table (``--end-coverage``)."""
+    lines = [f"Whole record, `--end-coverage --seeds {seeds}`: the same runs identified once on "
+             "the whole record; the share whose 95 % interval covers the noise-free estimate "
+             "of the whole record.", "",
+             "| scenario | input | noise | runs | " + " | ".join(f"covers {q}" for q in COVERED)
+             + " |", "|---" * (4 + len(COVERED)) + "|"]
+    for r in rows:
+        lines.append(f"| {r['scenario']} | {r['input']} | {r['noise_level']:.0%} | {r['runs']} | "
+                     + " | ".join(f"{r['coverage'][q]:.0%}" for q in COVERED) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def markdown(rows: list[dict], seeds: int) -> str:
@@ -78,6 +100,8 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=200)
     p.add_argument("--out", default="reports/time_to_confidence.md")
     p.add_argument("--scenario", action="append", help="of scenarios/ (default: the four)")
+    p.add_argument("--end-coverage", action="store_true",
+                   help="the runs' coverage on the whole record instead (a diagnostic)")
     args = p.parse_args(argv)
     if args.seeds < 1:
         print(f"time_to_confidence: --seeds: must be at least 1, got {args.seeds}",
@@ -89,11 +113,12 @@ def main(argv=None) -> int:
 
     def progress(row):  # the report so far after every row: a long study keeps what it has
         done.append(row)
-        out.write_text(markdown(done, args.seeds))
-        print(f"{row['scenario']} {row['noise_level']:.0%}: fired {row['fired']}/{row['runs']} "
-              f"in {row['wall_s']:.0f} s", file=sys.stderr)
+        out.write_text((end_markdown if args.end_coverage else markdown)(done, args.seeds))
+        print(f"{row['scenario']} {row['noise_level']:.0%}: {row['wall_s']:.0f} s",
+              file=sys.stderr)
 
-    run(args.seeds, tuple(args.scenario or SCENARIOS), progress=progress)
+    run(args.seeds, tuple(args.scenario or SCENARIOS), progress=progress,
+        end_coverage=args.end_coverage)
     return 0
 
 
