@@ -52,7 +52,10 @@ def steps() -> dict[str, list[list[str]]]:
                       "scenarios/studies/inputs_f14.toml", "scenarios/studies/inputs_f16.toml"]]
     out["tune"] = _tune()
     out["time_to_confidence"] = [[sys.executable, "-m", "bench.tools.time_to_confidence",
-                                  "--seeds", "200", "--out", "reports/time_to_confidence.md"]]
+                                  "--seeds", "200", "--out", "reports/time_to_confidence.md"],
+                                 [sys.executable, "-m", "bench.tools.time_to_confidence",
+                                  "--seeds", "200", "--end-coverage", "--out",
+                                  "reports/time_to_confidence_end.md"]]
     out["perf"] = [[*_CLI, "perf", "--out", "reports/perf.md"]]
     return out
 
