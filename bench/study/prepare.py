@@ -125,7 +125,7 @@ def prepare(case: scenario_mod.Case, base_dir: Path) -> Prepared:
     if clean.hold == "zoh" and case.calm and pilot is None and bounded:
         bound, band_bound = crlb_bands(truth_cls.theta, t, clean.inputs, sigma,
                                        [None, case.settings.band_rad_s])
-    w_bw = plant_grid(truth_spec["band_rad_s"]) if form == DEFAULT_FORM else None
+    w_bw = plant_grid(truth_spec["band_rad_s"]) if form.name == forms.DEFAULT_FORM else None
     return Prepared(case, plant, t, clean, truth, truth_cls, w_truth,
                     np.asarray(plant.frequency_response(w_truth)), bound, band_bound,
                     Path(base_dir), pilot, w_bw,
