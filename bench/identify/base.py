@@ -176,11 +176,12 @@ def _zoom(n, dt, w0, dw, m):
 def czt_transform(x: np.ndarray, dt: float, omega_rad_s: np.ndarray) -> np.ndarray:
     """Finite Fourier transform ``dt * sum_n x_n exp(-j omega t_n)`` on a uniform grid.
 
-    Computed with the Chirp-Z transform (seed paper eqs. 7-10); ``t_n = n dt``.
+    Computed with the Chirp-Z transform (seed paper eqs. 7-10); ``t_n = n dt``. A 2-D ``x`` is
+    transformed along its last axis (one record per row, one FFT call for all).
     """
     w0 = float(omega_rad_s[0])
     dw = float(omega_rad_s[1] - omega_rad_s[0]) if len(omega_rad_s) > 1 else 0.0
-    return dt * _zoom(len(x), dt, w0, dw, len(omega_rad_s))(x)
+    return dt * _zoom(np.shape(x)[-1], dt, w0, dw, len(omega_rad_s))(x)
 
 
 def hold_factor(omega_rad_s: np.ndarray, dt: float, hold: str) -> np.ndarray:

@@ -54,7 +54,7 @@ from bench.identify import covariance as colcov
 from bench.identify.base import END_TERMS, Estimate, Settings, record_transforms, uniform_grid
 from bench.record import Record
 
-__all__ = ["identify", "eem", "initial_values", "oem", "covariance", "noise_kernel",
+__all__ = ["identify", "finish", "eem", "initial_values", "oem", "covariance", "noise_kernel",
            "noise_kernel_factor", "needs_end_terms", "end_columns"]
 
 NAME = "czt-eem-oem"
@@ -446,8 +446,15 @@ def identify(record: Record, settings: Settings | None = None) -> Estimate:
     t_end = record.dt * (len(record.time_s) - 1) if use_ends else None
     tau_grid = np.arange(0.0, settings.tau_max_s + _TAU_STEP_S / 2, _TAU_STEP_S)
     theta0 = initial_values(u, y, omega, tau_grid, t_end, settings.band_rad_s)
-    theta, jac, resid, iters, converged, reason, on_bound = oem(
-        u, y, omega, theta0, t_end, max_iter=settings.max_iter, tau_max_s=settings.tau_max_s)
+    fit = oem(u, y, omega, theta0, t_end, max_iter=settings.max_iter,
+              tau_max_s=settings.tau_max_s)
+    return finish(record, settings, omega, u, theta0, fit, use_ends)
+
+
+def finish(record: Record, settings: Settings, omega, u, theta0, fit, use_ends) -> Estimate:
+    """The estimate of the q form from the output error's result ``fit`` (:func:`oem`'s tuple):
+    the white and coloured covariances, the standard errors and ``extra``."""
+    theta, jac, resid, iters, converged, reason, on_bound = fit
     if not loes.is_stable(theta0) and not converged:
         reason = f"{reason}; the equation-error step found no stable LOES at any delay"
     n = len(record.outputs)

@@ -34,7 +34,7 @@ import numpy as np
 from bench import forms, plants
 from bench import identify as identifiers
 from bench.errors import BenchError
-from bench.identify import reference
+from bench.identify import batch, reference
 from bench.noise import Sensor, measure, measure_record, run_rng
 from bench.pilot import closed_loop
 from bench.record import Record
@@ -44,7 +44,7 @@ from bench.study.results import provenance
 from bench.study.store import SCHEMA_VERSION, STORE_NAME, Store, StoreError
 from bench.turbulence import Turbulence, draw_seed, gust_history
 
-__all__ = ["run_one", "run_study", "open_store", "check_scheduler", "default_workers",
+__all__ = ["run_one", "run_chunk", "run_study", "open_store", "check_scheduler", "default_workers",
            "measured_n_alpha"]
 
 
@@ -124,6 +124,61 @@ def _identify(record: Record, case):
 def run_one(prep: Prepared, seed: int, run_index: int) -> dict:
     """One identification of one noisy record (flown in its own turbulence when the case has
     any); never raises for a failed fit or a failed simulation."""
+    steps = _run_steps(prep, seed, run_index)
+    try:
+        record = next(steps)
+    except StopIteration as done:  # the simulation failed
+        return done.value
+    t0 = time.perf_counter()
+    try:
+        est = _identify(record, prep.case)
+    except Exception as exc:  # noqa: BLE001 - handed back to the run's own except clause
+        return _ended(steps, exc, time.perf_counter() - t0)
+    return _ended(steps, (est, time.perf_counter() - t0))
+
+
+def run_chunk(prep: Prepared, seed: int, run_indices) -> list[dict]:
+    """``[run_one(prep, seed, k) for k in run_indices]``, the identifications batched where
+    the case's method has a batch (:mod:`bench.identify.batch`): the same rows but for
+    ``seconds`` (each run's share of the batch) and rounding (the batch's docstring)."""
+    case = prep.case
+    if (case.identify[reference.REFERENCE_PARAM.name] != "input"
+            or not batch.batchable(case.settings, case.identify["method"])
+            or len(run_indices) < 2):
+        return [run_one(prep, seed, k) for k in run_indices]
+    rows, steps, records = {}, {}, {}
+    for k in run_indices:
+        gen = _run_steps(prep, seed, k)
+        try:
+            records[k] = next(gen)
+            steps[k] = gen
+        except StopIteration as done:
+            rows[k] = done.value
+    t0 = time.perf_counter()
+    results = batch.identify_batch(list(records.values()), case.settings)
+    share = (time.perf_counter() - t0) / max(1, len(records))
+    for k, res in zip(records, results, strict=True):
+        rows[k] = _ended(steps[k], res if isinstance(res, Exception) else (res, share), share)
+    return [rows[k] for k in run_indices]
+
+
+def _ended(steps, sent, seconds=0.0) -> dict:
+    """The row of a run whose identification gave ``sent``: ``(estimate, seconds)``, or the
+    exception it raised (thrown into the run's steps, whose except clause makes the row)."""
+    try:
+        if isinstance(sent, BaseException):
+            steps.throw(sent)
+        else:
+            steps.send(sent)
+    except StopIteration as done:
+        return done.value
+    raise RuntimeError("a run's steps yield once")  # a bug: the generator below yields once
+
+
+def _run_steps(prep: Prepared, seed: int, run_index: int):
+    """The steps of :func:`run_one` around its identification: yields the run's record and
+    receives ``(estimate, seconds)`` (or the identification's exception, thrown in); returns
+    the run's row."""
     case = prep.case
     rng = run_rng(seed, case.record_key, run_index)
     method = case.identify["method"]
@@ -137,8 +192,7 @@ def run_one(prep: Prepared, seed: int, run_index: int) -> dict:
     record = _measured(rng, prep, sim)
     t0 = time.perf_counter()
     try:
-        est = _identify(record, case)
-        seconds = time.perf_counter() - t0
+        est, seconds = yield record
         doc = est.to_dict()
         estimate, std_error = doc["estimate"], doc["std_error"]
         converged, reason, cost, iters = est.converged, est.reason, est.cost, est.iterations
@@ -200,8 +254,7 @@ def _die_with_parent():
 
 
 def _chunk(preps, seed, case_index: int, run_indices: list[int]) -> list[dict]:
-    prep = preps[case_index]
-    return [run_one(prep, seed, k) for k in run_indices]
+    return run_chunk(preps[case_index], seed, run_indices)
 
 
 def _worker_chunk(case_index: int, run_indices: list[int]) -> list[dict]:
@@ -348,7 +401,7 @@ def run_study(sc, seeds: int, store: Store, workers: int = 1, progress=None,
         _run_dask(sc, _lean(preps), todo, store, dask_address, chunk_size, bar)
     elif workers <= 1:
         for case_index, ks in _chunks(todo, chunk_size):
-            rows = [run_one(preps[case_index], sc.seed, k) for k in ks]
+            rows = run_chunk(preps[case_index], sc.seed, ks)
             store.put_runs(rows)
             if bar:
                 bar.update(len(rows))
