@@ -17,8 +17,8 @@ def _result(identify):
 
 def test_every_registered_identifier_is_timed():
     timed = perf._identify_ms(2)
-    assert set(timed) == set(REGISTRY)
-    assert set(perf.IDENTIFY_TARGETS_MS) <= set(REGISTRY)
+    assert set(timed) == set(REGISTRY) | {perf.BATCHED}  # and czt-eem-oem batched
+    assert set(perf.IDENTIFY_TARGETS_MS) <= set(REGISTRY) | {perf.BATCHED}
     assert all(d["median_ms"] > 0 and d["runs"] == 2 for d in timed.values())
 
 

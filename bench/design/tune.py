@@ -93,7 +93,7 @@ from bench.score import fq
 from bench.score.level_uncertainty import level_probabilities
 from bench.score.n_alpha import flight_condition_doc
 from bench.score.stats import case_stats
-from bench.study.harness import run_one
+from bench.study.harness import run_chunk
 from bench.study.prepare import prepare
 
 __all__ = ["Prediction", "predict", "parse_vary", "parse_objective", "tune", "format_table",
@@ -543,7 +543,7 @@ def _predicted_objective(cand, name, weights):
 
 
 def _monte_carlo(sc, cand, seeds, name, weights) -> dict:
-    runs = [run_one(cand.prep, sc.seed, k) for k in range(seeds)]
+    runs = run_chunk(cand.prep, sc.seed, list(range(seeds)))
     truth = cand.prediction.truth
     stats = case_stats(runs, truth)
     which = "std" if name == "relative-std" else "rmse"

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from bench import scenario
-from bench.identify import IDENTIFIERS
+from bench.identify import IDENTIFIERS, batch
 from bench.identify.base import Settings
 from bench.noise import add_noise, run_rng
 from bench.record import Record
@@ -22,12 +22,13 @@ from bench.study import harness
 from bench.study.prepare import prepare
 from bench.study.store import Store
 
-__all__ = ["run_perf", "IDENTIFY_TARGETS_MS"]
+__all__ = ["run_perf", "IDENTIFY_TARGETS_MS", "BATCHED"]
 
 ROOT = Path(__file__).resolve().parents[2]
 # median ms per identification on the perf record (F-14 3-2-1-1, 10 % noise) each method must
 # stay within; every registered identifier is timed, those without a target are listed as such
-IDENTIFY_TARGETS_MS = {"czt-eem-oem": 1.5, "cifer-mil": 5.0, "time-oe": 20.0}
+BATCHED = "czt-eem-oem, batched (chunks of 25)"
+IDENTIFY_TARGETS_MS = {"czt-eem-oem": 1.5, "cifer-mil": 5.0, "time-oe": 20.0, BATCHED: 0.5}
 
 
 def _identify_ms(n_runs: int) -> dict:
@@ -49,7 +50,22 @@ def _identify_ms(n_runs: int) -> dict:
             times.append(1e3 * (time.perf_counter() - t0))
         out[name] = {"median_ms": statistics.median(times),
                      "p90_ms": float(np.percentile(times, 90)), "runs": n_runs}
+    out[BATCHED] = _batched_ms(records)
     return out
+
+
+def _batched_ms(records, chunk: int = 25) -> dict:
+    """czt-eem-oem through :mod:`bench.identify.batch` in a study's chunks (``chunk`` runs):
+    per-run time of each chunk, median and p90 over the chunks."""
+    chunk = min(chunk, len(records))
+    batch.identify_batch(records[:chunk], Settings())  # warm caches
+    times = []
+    for i in range(0, len(records) - chunk + 1, chunk):
+        t0 = time.perf_counter()
+        batch.identify_batch(records[i:i + chunk], Settings())
+        times.append(1e3 * (time.perf_counter() - t0) / chunk)
+    return {"median_ms": statistics.median(times), "p90_ms": float(np.percentile(times, 90)),
+            "runs": chunk * len(times)}
 
 
 def _study_seconds(path, seeds: int, workers: int, tmp: Path, store_runs=True) -> float:
@@ -66,8 +82,8 @@ def _bare_seconds(path: Path, seeds: int) -> float:
     t0 = time.perf_counter()
     for case in sc.cases:
         prep = prepare(case, sc.base_dir)
-        for k in range(seeds):
-            harness.run_one(prep, sc.seed, k)
+        for k in range(0, seeds, 25):  # the study's chunks
+            harness.run_chunk(prep, sc.seed, list(range(k, min(k + 25, seeds))))
     return time.perf_counter() - t0
 
 
