@@ -9,6 +9,7 @@ import math
 import os
 import re
 import sys
+import time
 from pathlib import Path
 
 from bench.errors import BenchError
@@ -81,8 +82,12 @@ def _default_out(name: str, kind: str | None = None) -> Path:
 
 
 def cmd_run(args) -> int:
+    from bench.study.progress import PhaseClock, split_runs
+
+    clock = PhaseClock(started=getattr(args, "started_s", None))  # "done in": the command's
     from bench import scenario
     from bench.report import tables as report
+    from bench.report.plotting import DEFAULT_FORMATS, FORMATS, figure_formats
     from bench.study import harness
     from bench.study.prepare import prepare_all
     from bench.study.results import result_document
@@ -99,17 +104,22 @@ def cmd_run(args) -> int:
         raise _UsageError(f"--workers: must be at least 1, got {workers}")
     if args.dask:
         harness.check_scheduler(args.dask)
-    preps = prepare_all(sc)  # every plant and truth before anything is written
+    with clock.phase("truth", total=len(sc.cases), unit="case") as step:
+        preps = prepare_all(sc, progress=step)  # every plant and truth before anything is written
     store = harness.open_store(sc, out, resume=args.resume, fresh=args.fresh)
     with store:
         _log(f"{sc.name}: {len(sc.cases)} cases x {seeds} seeds -> {out}")
         wall = harness.run_study(sc, seeds, store, workers=workers, progress=_progress,
                                  dask_address=args.dask, preps=preps)
+        for phase, seconds in split_runs(store.runs(), wall).items():
+            clock.add(phase, seconds)
         doc = result_document(store)
         doc["wall_seconds"] = wall
         _emit_json(doc, out / "results.json")
-        written = report.write_report(store, out, doc)
-    _log(f"{sc.name}: done in {wall:.1f} s; report: {', '.join(str(p) for p in written)}")
+        with clock.phase("report", total=report.REPORT_STEPS) as step, \
+                figure_formats(FORMATS if args.svg else DEFAULT_FORMATS):
+            written = report.write_report(store, out, doc, progress=step)
+    _log(f"{sc.name}: {clock.done_line()}; report: {', '.join(str(p) for p in written)}")
     if args.json:
         _emit_json(doc, args.json)
     return 0
@@ -831,10 +841,12 @@ def cmd_perf(args) -> int:
 
 def cmd_report(args) -> int:
     from bench.report import tables as report
+    from bench.report.plotting import DEFAULT_FORMATS, FORMATS, figure_formats
     from bench.study.results import result_document
     from bench.study.store import Store
 
-    with Store.open_existing(Path(args.results)) as store:
+    with Store.open_existing(Path(args.results)) as store, \
+            figure_formats(FORMATS if args.svg else DEFAULT_FORMATS):
         out = Path(args.results) if Path(args.results).is_dir() else Path(args.results).parent
         doc = result_document(store)
         written = report.write_report(store, out, doc)
@@ -962,6 +974,7 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
                    help="run on a Dask distributed scheduler, e.g. tcp://head:8786")
     r.add_argument("--resume", action="store_true", help="continue a study in --out")
     r.add_argument("--fresh", action="store_true", help="discard the results in --out first")
+    r.add_argument("--svg", action="store_true", help="every figure as SVG too (default PNG)")
     r.set_defaults(func=cmd_run)
 
     i = sub.add_parser("identify", help="identify the LOES of a flight record (.csv, .mat, "
@@ -1150,6 +1163,7 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
 
     rp = sub.add_parser("report", help="rebuild a study's report from its store")
     rp.add_argument("results", help="a study folder (or its results.sqlite)")
+    rp.add_argument("--svg", action="store_true", help="every figure as SVG too (default PNG)")
     rp.set_defaults(func=cmd_report)
 
     cp = sub.add_parser("compare", help="league table of a study's methods")
@@ -1255,11 +1269,13 @@ def _single_threaded_blas():
 
 
 def main(argv=None) -> int:
+    started = time.perf_counter()  # a command's "done in" counts from here
     if "numpy" not in sys.modules:
         _single_threaded_blas()
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     command = next((a for a in argv if not a.startswith("-")), None)
     args = _parser(with_settings=command == "identify").parse_args(argv)
+    args.started_s = started
     try:
         for attr, option in (("json", "--json"), ("to", "--to")):
             _check_output(getattr(args, attr, None), option)

@@ -114,6 +114,30 @@ def test_loes_dropback_closed_form(zeta, omega, inv_t2, tau):
     assert out["qpeak_over_qss"] == pytest.approx(float(np.max(q)), abs=1e-6)
 
 
+@pytest.mark.parametrize("zeta, omega, inv_t2, tau", [
+    (0.612, 1.017, 0.512, 0.0474), (0.7, 3.0, 1.2, 0.0), (1.1, 2.0, 4.0, 0.1),
+    (0.05, 6.0, 0.3, 0.2), (3.0, 0.5, 2.0, 0.0),
+])
+def test_loes_dropback_equals_the_simulated_step(zeta, omega, inv_t2, tau):
+    # before / after the closed form (issue 28): the step simulated by scipy.signal.step on the
+    # same grid and hold; DB/q_ss to the ODE solver's rounding, q_peak/q_ss on the same samples
+    theta = loes.from_modal(zeta, omega, inv_t2, tau, gain_b1=2.5)
+    b1, b0, a1, a0, tau_s = theta
+    simulated = bw.dropback([b1, b0], [1.0, a1, a0], tau_s)
+    closed = bw.loes_dropback(theta)
+    assert closed["hold_s"] == pytest.approx(simulated["hold_s"], rel=1e-12)
+    assert closed["db_over_qss_s"] == pytest.approx(simulated["db_over_qss_s"], rel=1e-9,
+                                                    abs=1e-9)
+    assert closed["qpeak_over_qss"] == pytest.approx(simulated["qpeak_over_qss"], rel=1e-9)
+    assert closed["in_region"] == simulated["in_region"]
+
+
+def test_a_double_pole_falls_back_to_the_simulated_step():
+    theta = loes.from_modal(1.0, 2.0, 1.0, 0.05)
+    b1, b0, a1, a0, tau_s = theta
+    assert bw.loes_dropback(theta) == bw.dropback([b1, b0], [1.0, a1, a0], tau_s)
+
+
 def test_delay_shifts_dropback_only():
     base = bw.loes_dropback(loes.from_modal(0.5, 2.0, 1.0, 0.0))
     late = bw.loes_dropback(loes.from_modal(0.5, 2.0, 1.0, 0.15))

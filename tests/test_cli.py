@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -106,9 +108,19 @@ def test_validate(capsys, tmp_path):
 
 
 def test_run_json_stdout_is_one_document(capsys, tmp_path):
+    t0 = time.perf_counter()
     code, out, err = _cli(capsys, "run", ROOT / "scenarios" / "f14_3211.toml", "--seeds", 2,
                           "--out", tmp_path, "--json", "-")
+    outer = time.perf_counter() - t0
     assert code == 0, err
+    # "done in": the command's wall time split by phase (the progress lines show on a
+    # terminal only: tests/test_progress.py)
+    done = re.search(r"done in ([\d.]+) s \(truth ([\d.]+) s, simulation ([\d.]+) s, "
+                     r"identification ([\d.]+) s, report ([\d.]+) s", err)
+    assert done, err
+    wall, *phases = (float(x) for x in done.groups())
+    assert outer - 1.0 <= wall <= outer + 0.05 and sum(phases) <= wall + 0.3
+    assert not list(tmp_path.glob("*.svg"))  # PNG unless --svg
     doc = json.loads(out)
     assert doc["scenario"] == "f14-3211" and len(doc["cases"]) == 8
     assert (tmp_path / "results.sqlite").exists() and (tmp_path / "summary.md").exists()

@@ -35,6 +35,7 @@ from bench.report.blocks import (
     to_markdown,
 )
 from bench.report.page import write_html
+from bench.report.plotting import FORMATS, figure_formats
 from bench.score import fq
 from bench.study import harness
 from bench.study.results import result_document
@@ -296,7 +297,7 @@ def test_fit_cost_agrees_with_the_harness(study):
 def test_plots_are_written_and_reproducible(study, tmp_path):
     # the quietest and the noisiest cases only: the same code paths, half the drawing time
     some = [ev for ev in study["evaluation"] if ev["params"]["noise.level"] in (0.0, 0.3)]
-    with Store.open_existing(study["out"]) as store:
+    with Store.open_existing(study["out"]) as store, figure_formats(FORMATS):
         first = fq_plots.write_fq_plots(store, tmp_path / "a", some)
         second = fq_plots.write_fq_plots(store, tmp_path / "b", some)
     names = [p.name for p in first]

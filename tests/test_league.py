@@ -192,7 +192,7 @@ def test_summary_has_the_comparison_and_its_plot(written):
     # cases in words, not the dotted labels
     assert "| 3-2-1-1, 20 % noise, czt-eem-oem |" in md and "noise.level=" not in md
     assert (written / "league.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert (written / "league.svg").exists()
+    assert not (written / "league.svg").exists()  # SVG only on request (report --svg)
 
 
 def test_comparison_renders_in_headless_chromium(chromium, written, tmp_path):  # noqa: F811

@@ -640,7 +640,7 @@ def tune(scenario_path, vary: list[str], objective: str = "relative-error",
     excursion limits (:data:`LIMITS`; ``max_amplitude`` the stick's). Every candidate is scored
     by the prediction; the ``top`` best feasible ones are then run ``mc_seeds`` Monte Carlo times
     (seeds as ``loes-bench run``) and ranked by the Monte Carlo objective (checked candidates
-    first, then the others by their prediction; infeasible last). Writes ``tune.png``/``tune.svg``
+    first, then the others by their prediction; infeasible last). Writes ``tune.png``
     (objective over the varied keys), ``tune.md`` (the table) and ``<scenario stem>_tuned.toml``
     (the best input, ready for ``loes-bench run``) to ``out_dir``.
 

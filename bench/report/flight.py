@@ -46,7 +46,7 @@ from bench.jsonio import dumps, write_text_atomic
 from bench.plants.tf import TfPlant
 from bench.record import Record
 from bench.report.labels import QUANTITIES, bandwidth_text, dropback_text
-from bench.report.plotting import pyplot, save_figure
+from bench.report.plotting import FORMATS, figure_formats, pyplot, save_figure
 from bench.score.fq import mismatch
 
 __all__ = ["loes_output", "fit_quality", "usable", "assess", "objective_text", "std_error_text",
@@ -314,7 +314,8 @@ def _plots(record, doc, curves, out_dir) -> list[Path]:
     fit = doc["fit"].get("time_fit_percent")
     fig.suptitle(f"{Path(doc['data']['file']).name}: {doc['method']}"
                  + (f", fit {fit:.1f} %" if fit is not None else ", no fit"), fontsize=10)
-    paths = save_figure(fig, out_dir, "identify_time", tight=True)
+    with figure_formats(FORMATS):  # two small figures: both formats cost nothing here
+        paths = save_figure(fig, out_dir, "identify_time", tight=True)
 
     from matplotlib.ticker import NullFormatter
 
@@ -343,7 +344,8 @@ def _plots(record, doc, curves, out_dir) -> list[Path]:
     j = doc["fit"].get("mil_std_J_measured")
     fig.suptitle(f"{Path(doc['data']['file']).name}: measured response"
                  + (f" and LOES, J = {j:.3g}" if j is not None else ""), fontsize=10)
-    return paths + save_figure(fig, out_dir, "identify_bode", tight=True)
+    with figure_formats(FORMATS):
+        return paths + save_figure(fig, out_dir, "identify_bode", tight=True)
 
 
 def pitch_criteria_lines(criteria: dict | None) -> list[str]:

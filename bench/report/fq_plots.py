@@ -141,7 +141,7 @@ def cap_zeta_plot(store, out_dir, evaluation: list[dict] | None = None) -> list[
     Returns
     -------
     list of pathlib.Path
-        ``fq_cap_zeta.png`` and ``fq_cap_zeta.svg`` in ``out_dir``.
+        ``fq_cap_zeta.png`` (and ``.svg`` on request, ``plotting.figure_formats``) in ``out_dir``.
     """
     evaluation = evaluation if evaluation is not None else fq.evaluate_study(store)
     panels = _panels(evaluation)
@@ -200,7 +200,7 @@ def tau_plot(store, out_dir, evaluation: list[dict] | None = None) -> list[Path]
     Returns
     -------
     list of pathlib.Path
-        ``fq_tau.png`` and ``fq_tau.svg`` in ``out_dir``.
+        ``fq_tau.png`` (and ``.svg`` on request) in ``out_dir``.
     """
     evaluation = evaluation if evaluation is not None else fq.evaluate_study(store)
     panels = _panels(evaluation)
@@ -259,7 +259,7 @@ def bode_envelope_plot(store, out_dir, evaluation: list[dict] | None = None) -> 
     Returns
     -------
     list of pathlib.Path
-        ``fq_bode_envelopes.png`` and ``.svg`` in ``out_dir``.
+        ``fq_bode_envelopes.png`` (and ``.svg`` on request) in ``out_dir``.
     """
     del evaluation  # the plot needs the stored responses only; kept for a uniform signature
     cases = _bode_cases(store)
@@ -323,7 +323,7 @@ def level_fraction_plot(store, out_dir, evaluation: list[dict] | None = None) ->
     Returns
     -------
     list of pathlib.Path
-        ``fq_levels.png`` and ``fq_levels.svg`` in ``out_dir``.
+        ``fq_levels.png`` (and ``.svg`` on request) in ``out_dir``.
     """
     evaluation = evaluation if evaluation is not None else fq.evaluate_study(store)
     panels = _panels(evaluation)

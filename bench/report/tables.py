@@ -652,8 +652,16 @@ def _bode(store, doc, out_dir) -> list[Path]:
     return save_figure(fig, out_dir, "bode", tight=True)
 
 
-def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
-    """Write the study's report files into ``out_dir``; returns the paths written."""
+REPORT_STEPS = 6
+"""Steps of :func:`write_report` its ``progress`` counts: the flying-qualities evaluation, the
+tables, the league plot, the time histories, the Bode plot, the flying-qualities plots with the
+HTML page."""
+
+
+def write_report(store: Store, out_dir, doc: dict | None = None, progress=None) -> list[Path]:
+    """Write the study's report files into ``out_dir``; returns the paths written.
+    ``progress()`` is called after each of :data:`REPORT_STEPS` steps."""
+    step = progress or (lambda: None)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     doc = doc or result_document(store)
@@ -665,6 +673,7 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
     from bench.score import fq
 
     evaluation = fq.evaluate_study(store)
+    step()
     main = _summary_blocks(doc, title) + comparison + lateral_blocks(doc, evaluation)
     p = out_dir / "summary.md"
     p.write_text(to_markdown(main + level_blocks(evaluation)))  # the HTML has them as tables
@@ -680,12 +689,17 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
             {"schema_version": 1, "scenario": doc["scenario"], "rows": rows, **claims},
             indent=2, allow_nan=False, default=lambda o: None) + "\n")
         written += [out_dir / "table2.md", out_dir / "table2.csv", out_dir / "table2.json"]
+    step()
     written += write_league_plot(table, out_dir)
+    step()
     written += _time_histories(store, doc, out_dir)
+    step()
     written += _bode(store, doc, out_dir)
+    step()
     lead = list(_table2_claims(doc, paper_reference) if layout == "table2" else [])
     lead += headline(table)
     written += _flying_qualities(store, out_dir, doc, main, lead, evaluation, written)
+    step()
     return written
 
 

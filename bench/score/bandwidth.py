@@ -48,6 +48,7 @@ only where the region applies: Gibson drew it for precision pitch tracking, i.e.
 
 from __future__ import annotations
 
+import cmath
 import math
 
 import numpy as np
@@ -233,9 +234,38 @@ def dropback(num, den, delay_s: float = 0.0, hold_s: float | None = None) -> dic
 
 
 def loes_dropback(theta) -> dict:
-    """:func:`dropback` of the LOES ``theta = [b1, b0, a1, a0, tau_s]``."""
+    """:func:`dropback` of the LOES ``theta = [b1, b0, a1, a0, tau_s]``, in closed form.
+
+    With distinct stable poles ``p_i`` the step response is ``q(t) = q_ss + sum_i r_i e^(p_i t)``,
+    ``r_i = N(p_i) / (p_i D'(p_i))`` (partial fractions), and the attitude its integral, so
+    ``DB/q_ss = -tau + sum_i r_i (e^(p_i T) - 1) / (p_i q_ss)`` at the hold ``T`` of
+    :func:`dropback`: ``T_theta2 - 2 zeta/omega - tau`` (module docstring) but for the
+    ``e^-20`` remainder :func:`dropback` keeps. ``q_peak/q_ss`` is the maximum of that response
+    on :func:`dropback`'s time grid. A double pole, an unstable one or no steady state goes to
+    :func:`dropback`.
+    """
     b1, b0, a1, a0, tau = (float(x) for x in theta)
-    return dropback([b1, b0], [1.0, a1, a0], max(tau, 0.0))
+    tau = max(tau, 0.0)
+    disc = cmath.sqrt(a1 * a1 - 4.0 * a0)
+    if not (all(math.isfinite(x) for x in (b1, b0, a1, a0, tau)) and a1 > 0 and a0 > 0
+            and b0 != 0 and abs(disc) > 1e-6 * max(a1, math.sqrt(a0))):
+        return dropback([b1, b0], [1.0, a1, a0], tau)
+    poles = np.array([(-a1 + disc) / 2.0, (-a1 - disc) / 2.0])
+    q_ss = b0 / a0
+    res = (b1 * poles + b0) / (poles * (poles - poles[::-1]))
+    hold_s = _HOLD_TIME_CONSTANTS / float(np.min(-poles.real)) + tau
+    t = np.linspace(0.0, hold_s - tau, _SAMPLES)
+    if disc.imag != 0:  # a conjugate pair: the two terms are conjugates
+        q_step = q_ss + 2.0 * (res[0] * np.exp(poles[0] * t)).real
+    else:
+        q_step = q_ss + (res[0] * np.exp(poles[0].real * t)
+                         + res[1] * np.exp(poles[1].real * t)).real
+    late = np.exp(poles * (hold_s - tau))
+    db = -tau + float(np.sum(res * (late - 1.0) / poles).real) / q_ss
+    qpeak = float(np.max(q_step / q_ss))
+    inside, why = gibson_region(db, qpeak)
+    return {"db_over_qss_s": float(db), "qpeak_over_qss": qpeak, "hold_s": float(hold_s),
+            "in_region": inside, "region_reason": why}
 
 
 def gibson_region(db_over_qss_s: float, qpeak_over_qss: float) -> tuple[bool, str]:

@@ -179,9 +179,10 @@ def _check_turbulence(sc, case, plant, time_s, inputs) -> None:
         raise _named(sc, exc) from None
 
 
-def prepare_all(sc) -> dict:
+def prepare_all(sc, progress=None) -> dict:
     """Every case's prepared data (plants built, names checked, truth fitted), before anything
-    is written: a plant that cannot be built is one error naming the scenario file."""
+    is written: a plant that cannot be built is one error naming the scenario file.
+    ``progress()`` is called after each case."""
     check_plants(sc)
     preps = {}
     for case in sc.cases:
@@ -189,4 +190,6 @@ def prepare_all(sc) -> dict:
             preps[case.index] = prepare(case, sc.base_dir)
         except PlantError as exc:
             raise _named(sc, exc) from None
+        if progress:
+            progress()
     return preps
