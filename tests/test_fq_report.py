@@ -143,7 +143,7 @@ def test_missing_flight_condition_is_skipped_with_a_reason(tmp_path):
         assert "no plant response stored" in ev["fit"]["skipped"]
         paths = fq_plots.write_fq_plots(store, tmp_path / "plots", [ev])
         page = write_html(store, tmp_path / "html", evaluation=[ev], plots=[]).read_text()
-    assert len(paths) == 8 and all(p.stat().st_size > 0 for p in paths)
+    assert len(paths) == 4 and all(p.stat().st_size > 0 for p in paths)  # PNG only
     assert "No case could be judged" in page and "no flight condition" in page
 
 

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from bench import loes
-from bench.report.plotting import pyplot, save_figure
+from bench.report.plotting import pyplot, render_parallel, save_figure
 from bench.score import fq
 from bench.score.verdict import (
     _CAP_LIMITS,
@@ -361,10 +361,19 @@ def level_fraction_plot(store, out_dir, evaluation: list[dict] | None = None) ->
 
 
 def write_fq_plots(store, out_dir, evaluation: list[dict] | None = None) -> list[Path]:
-    """Write all four plots into ``out_dir``; returns the paths (PNG, SVG per plot, in order)."""
+    """Write all four plots into ``out_dir``, in parallel where there are CPUs for it
+    (:func:`bench.report.plotting.render_parallel`, each process reading the store itself);
+    returns the paths (PNG, then SVG on request, per plot, in order)."""
     evaluation = evaluation if evaluation is not None else fq.evaluate_study(store)
-    paths = []
-    for plot in (cap_zeta_plot, tau_plot, bode_envelope_plot, level_fraction_plot):
-        paths += plot(store, out_dir, evaluation)
-    return paths
+    plots = (cap_zeta_plot, tau_plot, bode_envelope_plot, level_fraction_plot)
+    done = render_parallel((_plot_from, (plot, store.path, out_dir, evaluation))
+                           for plot in plots)
+    return [p for paths in done for p in paths]
+
+
+def _plot_from(plot, store_path, out_dir, evaluation):
+    from bench.study.store import Store
+
+    with Store.open_existing(store_path) as store:
+        return plot(store, out_dir, evaluation)
 

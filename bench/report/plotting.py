@@ -15,7 +15,8 @@ import contextlib
 import contextvars
 from pathlib import Path
 
-__all__ = ["pyplot", "save_figure", "figure_formats", "FORMATS", "DEFAULT_FORMATS"]
+__all__ = ["pyplot", "save_figure", "figure_formats", "render_parallel", "FORMATS",
+           "DEFAULT_FORMATS"]
 
 FORMATS = ("png", "svg")
 DEFAULT_FORMATS = ("png",)
@@ -61,3 +62,29 @@ def save_figure(fig, out_dir, name: str, tight: bool = False) -> list[Path]:
             paths.append(path)
     pyplot().close(fig)
     return paths
+
+
+def render_parallel(jobs, workers: int | None = None) -> list:
+    """``[fn(*args) for fn, args in jobs]``, each job in its own forked process where more than
+    one CPU is at hand: matplotlib draws in one thread per process, and a report's figures do
+    not depend on each other. Each child writes with the caller's :func:`figure_formats`.
+    Results in the order of ``jobs``; Agg output does not depend on the process, so the files
+    are the serial ones byte for byte."""
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    jobs = list(jobs)
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    workers = min(len(jobs), workers or cpus or 1)
+    if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return [fn(*args) for fn, args in jobs]
+    formats = _FORMATS.get()
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+        futures = [pool.submit(_in_child, formats, fn, args) for fn, args in jobs]
+        return [f.result() for f in futures]
+
+
+def _in_child(formats, fn, args):
+    with figure_formats(formats):
+        return fn(*args)
