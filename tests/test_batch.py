@@ -126,3 +126,41 @@ def test_harness_chunk_equals_run_one(f14_runs):
             assert row["estimate"][name] == pytest.approx(value, abs=max(1e-9 * abs(value),
                                                                          1e-3 * se))
         assert set(row["extra"]) == set(one["extra"])
+
+
+def test_form_output_error_evaluates_each_point_once_with_the_same_fit():
+    # before / after (issue 28): least_squares with the residual and the Jacobian evaluated
+    # separately, as form_oem did, against the shared evaluation it does now: the same fit
+    import scipy.optimize
+
+    from bench import forms
+
+    sc = scenario.load(ROOT / "scenarios" / "studies" / "q_nz.toml")
+    case = next(c for c in sc.cases if c.identify.get("form") == "q+nz"
+                and c.identify["method"] == "czt-eem-oem")
+    prep = prepare(case, sc.base_dir)
+    row_record = harness._measured(run_rng(sc.seed, case.record_key, 0), prep, prep.clean)
+    form = forms.get("q+nz")
+    omega = uniform_grid(case.settings.band_rad_s, case.settings.points)
+    u, ys = record_transforms(row_record, omega)
+    ys = np.atleast_2d(ys)
+    weights = 1.0 / np.sqrt(np.mean(np.abs(ys) ** 2, axis=1))
+    tau_grid = np.arange(0.0, 0.3 + 0.00125, 0.0025)
+    theta0 = czt_eem_oem.form_initial_values(form, u, ys, omega, tau_grid, 1.0 / weights)
+    after = czt_eem_oem.form_oem(form, u, ys, omega, theta0, weights, 0.3, 60)
+
+    def fun(theta):
+        r, _ = czt_eem_oem._weighted(form, theta, omega, u, ys, weights)
+        return czt_eem_oem._stack(r)
+
+    def jac(theta):
+        _, j = czt_eem_oem._weighted(form, theta, omega, u, ys, weights)
+        return -czt_eem_oem._stack(j)
+
+    lower, upper = form.bounds(0.3)
+    upper = np.maximum(upper, lower + 1e-12)
+    before = scipy.optimize.least_squares(fun, np.clip(theta0, lower, upper), jac=jac,
+                                          bounds=(lower, upper), method="trf", x_scale="jac",
+                                          xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=1200)
+    np.testing.assert_array_equal(after[0], before.x)
+    assert after[1] == before.nfev

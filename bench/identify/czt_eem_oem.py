@@ -586,15 +586,7 @@ def form_oem(form, u, ys, omega, theta0, weights, tau_max_s, max_iter):
     reason)``."""
     lower, upper = form.bounds(tau_max_s)
     upper = np.maximum(upper, lower + 1e-12)  # tau_max_s = 0: a delay held at 0
-
-    def fun(theta):
-        r, _ = _weighted(form, theta, omega, u, ys, weights)
-        return _stack(r)
-
-    def jac(theta):
-        _, j = _weighted(form, theta, omega, u, ys, weights)
-        return -_stack(j)
-
+    fun, jac = _residual_and_jacobian(form, omega, u, ys, weights)
     start = np.clip(theta0, lower, upper)
     sol = scipy.optimize.least_squares(fun, start, jac=jac, bounds=(lower, upper),
                                        method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12,
@@ -604,6 +596,21 @@ def form_oem(form, u, ys, omega, theta0, weights, tau_max_s, max_iter):
     if converged and not form.is_stable(sol.x):
         converged, reason = False, "unstable denominator"
     return sol.x, int(sol.nfev), converged, reason
+
+
+def _residual_and_jacobian(form, omega, u, ys, weights):
+    """``fun(theta)``, ``jac(theta)`` of :func:`form_oem`'s least squares: one
+    :func:`_weighted` per distinct ``theta`` (least_squares asks for the Jacobian at the point
+    whose residual it has just evaluated), the same values as evaluating each on its own."""
+    last = {}
+
+    def both(theta):
+        if "theta" not in last or not np.array_equal(last["theta"], theta):
+            r, j = _weighted(form, theta, omega, u, ys, weights)
+            last.update(theta=np.array(theta, copy=True), r=_stack(r), j=-_stack(j))
+        return last
+
+    return (lambda theta: both(theta)["r"].copy()), (lambda theta: both(theta)["j"].copy())
 
 
 def identify_form(record: Record, settings: Settings, form: forms.Form) -> Estimate:
