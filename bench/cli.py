@@ -104,6 +104,7 @@ def cmd_run(args) -> int:
         raise _UsageError(f"--workers: must be at least 1, got {workers}")
     if args.dask:
         harness.check_scheduler(args.dask)
+    clock.add("setup", clock.wall())  # loading the bench and the scenario
     with clock.phase("truth", total=len(sc.cases), unit="case") as step:
         preps = prepare_all(sc, progress=step)  # every plant and truth before anything is written
     store = harness.open_store(sc, out, resume=args.resume, fresh=args.fresh)
@@ -113,11 +114,11 @@ def cmd_run(args) -> int:
                                  dask_address=args.dask, preps=preps)
         for phase, seconds in split_runs(store.runs(), wall).items():
             clock.add(phase, seconds)
-        doc = result_document(store)
-        doc["wall_seconds"] = wall
-        _emit_json(doc, out / "results.json")
         with clock.phase("report", total=report.REPORT_STEPS) as step, \
                 figure_formats(FORMATS if args.svg else DEFAULT_FORMATS):
+            doc = result_document(store)
+            doc["wall_seconds"] = wall
+            _emit_json(doc, out / "results.json")
             written = report.write_report(store, out, doc, progress=step)
     _log(f"{sc.name}: {clock.done_line()}; report: {', '.join(str(p) for p in written)}")
     if args.json:

@@ -115,7 +115,8 @@ def test_run_json_stdout_is_one_document(capsys, tmp_path):
     assert code == 0, err
     # "done in": the command's wall time split by phase (the progress lines show on a
     # terminal only: tests/test_progress.py)
-    done = re.search(r"done in ([\d.]+) s \(truth ([\d.]+) s, simulation ([\d.]+) s, "
+    done = re.search(r"done in ([\d.]+) s \(setup ([\d.]+) s, truth ([\d.]+) s, "
+                     r"simulation ([\d.]+) s, "
                      r"identification ([\d.]+) s, report ([\d.]+) s", err)
     assert done, err
     wall, *phases = (float(x) for x in done.groups())

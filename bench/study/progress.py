@@ -7,7 +7,7 @@ The run phase is split into simulation and identification by the workers' own ti
 row's ``seconds`` and ``extra.simulate_seconds``): the phase's wall time shared in proportion,
 because workers interleave both. ``done in`` is the wall time since the clock started (the
 command's start), and the phases add up to it (``other``: what lies between them, such as
-loading the bench and the scenario).
+opening the store).
 """
 
 from __future__ import annotations
