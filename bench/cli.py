@@ -82,13 +82,16 @@ def _default_out(name: str, kind: str | None = None) -> Path:
 
 
 def cmd_run(args) -> int:
+    from bench.study.progress import PhaseClock, split_runs
+
+    clock = PhaseClock(started=getattr(args, "started_s", None))  # "done in": the command's
     from bench import scenario
     from bench.report import tables as report
+    from bench.report.plotting import DEFAULT_FORMATS, FORMATS, figure_formats
     from bench.study import harness
     from bench.study.prepare import prepare_all
     from bench.study.results import result_document
 
-    started = time.perf_counter()  # the command's wall time, truths and reports included
     sc = scenario.load(args.scenario)
     seeds = args.seeds if args.seeds is not None else sc.seeds
     if seeds < 1:
@@ -101,19 +104,23 @@ def cmd_run(args) -> int:
         raise _UsageError(f"--workers: must be at least 1, got {workers}")
     if args.dask:
         harness.check_scheduler(args.dask)
-    preps = prepare_all(sc)  # every plant and truth before anything is written
+    clock.add("setup", clock.wall())  # loading the bench and the scenario
+    with clock.phase("truth", total=len(sc.cases), unit="case") as step:
+        preps = prepare_all(sc, progress=step)  # every plant and truth before anything is written
     store = harness.open_store(sc, out, resume=args.resume, fresh=args.fresh)
     with store:
         _log(f"{sc.name}: {len(sc.cases)} cases x {seeds} seeds -> {out}")
         wall = harness.run_study(sc, seeds, store, workers=workers, progress=_progress,
                                  dask_address=args.dask, preps=preps)
-        doc = result_document(store)
-        doc["wall_seconds"] = wall
-        _emit_json(doc, out / "results.json")
-        written = report.write_report(store, out, doc)
-    _log(f"{sc.name}: done in {time.perf_counter() - started:.1f} s (the runs {wall:.1f} s; "
-         f"plants, truths, store and reports the rest); report: "
-         f"{', '.join(str(p) for p in written)}")
+        for phase, seconds in split_runs(store.runs(), wall).items():
+            clock.add(phase, seconds)
+        with clock.phase("report", total=report.REPORT_STEPS) as step, \
+                figure_formats(FORMATS if args.svg else DEFAULT_FORMATS):
+            doc = result_document(store)
+            doc["wall_seconds"] = wall
+            _emit_json(doc, out / "results.json")
+            written = report.write_report(store, out, doc, progress=step)
+    _log(f"{sc.name}: {clock.done_line()}; report: {', '.join(str(p) for p in written)}")
     if args.json:
         _emit_json(doc, args.json)
     return _run_failures(doc, args.allow_failures)
@@ -958,10 +965,12 @@ def cmd_perf(args) -> int:
 
 def cmd_report(args) -> int:
     from bench.report import tables as report
+    from bench.report.plotting import DEFAULT_FORMATS, FORMATS, figure_formats
     from bench.study.results import result_document
     from bench.study.store import Store
 
-    with Store.open_existing(Path(args.results)) as store:
+    with Store.open_existing(Path(args.results)) as store, \
+            figure_formats(FORMATS if args.svg else DEFAULT_FORMATS):
         out = Path(args.results) if Path(args.results).is_dir() else Path(args.results).parent
         doc = result_document(store)
         written = report.write_report(store, out, doc)
@@ -1098,6 +1107,7 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
     r.add_argument("--allow-failures", action="store_true",
                    help="exit 0 even when runs failed in the plant or by a bug of the "
                         "identifier (default: exit 1; failed runs are listed per case)")
+    r.add_argument("--svg", action="store_true", help="every figure as SVG too (default PNG)")
     r.set_defaults(func=cmd_run)
 
     i = sub.add_parser("identify", help="identify the LOES of a flight record (.csv, .mat, "
@@ -1322,6 +1332,7 @@ def _parser(with_settings: bool = False) -> argparse.ArgumentParser:
 
     rp = sub.add_parser("report", help="rebuild a study's report from its store")
     rp.add_argument("results", help="a study folder (or its results.sqlite)")
+    rp.add_argument("--svg", action="store_true", help="every figure as SVG too (default PNG)")
     rp.set_defaults(func=cmd_report)
 
     cp = sub.add_parser("compare", help="league table of a study's methods")
@@ -1429,11 +1440,13 @@ def _single_threaded_blas():
 
 
 def main(argv=None) -> int:
+    started = time.perf_counter()  # a command's "done in" counts from here
     if "numpy" not in sys.modules:
         _single_threaded_blas()
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     command = next((a for a in argv if not a.startswith("-")), None)
     args = _parser(with_settings=command in ("identify", "watch")).parse_args(argv)
+    args.started_s = started
     try:
         for attr, option in (("json", "--json"), ("to", "--to")):
             _check_output(getattr(args, attr, None), option)

@@ -94,7 +94,7 @@ from bench.score import fq
 from bench.score.level_uncertainty import level_probabilities
 from bench.score.n_alpha import flight_condition_doc
 from bench.score.stats import case_stats
-from bench.study.harness import run_one
+from bench.study.harness import run_chunk
 from bench.study.prepare import prepare
 
 __all__ = ["Prediction", "predict", "parse_vary", "parse_objective", "tune", "format_table",
@@ -549,7 +549,7 @@ def _predicted_objective(cand, name, weights):
 
 
 def _monte_carlo(sc, cand, seeds, name, weights) -> dict:
-    runs = [run_one(cand.prep, sc.seed, k).to_row() for k in range(seeds)]
+    runs = [r.to_row() for r in run_chunk(cand.prep, sc.seed, list(range(seeds)))]
     truth = cand.prediction.truth
     stats = case_stats(runs, truth)
     which = "std" if name == "relative-std" else "rmse"
@@ -646,7 +646,7 @@ def tune(scenario_path, vary: list[str], objective: str = "relative-error",
     excursion limits (:data:`LIMITS`; ``max_amplitude`` the stick's). Every candidate is scored
     by the prediction; the ``top`` best feasible ones are then run ``mc_seeds`` Monte Carlo times
     (seeds as ``loes-bench run``) and ranked by the Monte Carlo objective (checked candidates
-    first, then the others by their prediction; infeasible last). Writes ``tune.png``/``tune.svg``
+    first, then the others by their prediction; infeasible last). Writes ``tune.png``
     (objective over the varied keys), ``tune.md`` (the table) and ``<scenario stem>_tuned.toml``
     (the best input, ready for ``loes-bench run``) to ``out_dir``.
 

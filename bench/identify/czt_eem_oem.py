@@ -57,7 +57,7 @@ from bench.identify import covariance as colcov
 from bench.identify.base import END_TERMS, Estimate, Settings, record_transforms, uniform_grid
 from bench.record import Record
 
-__all__ = ["identify", "fit_transforms", "eem", "initial_values", "oem", "covariance",
+__all__ = ["identify", "fit_transforms", "finish", "eem", "initial_values", "oem", "covariance",
            "noise_kernel", "noise_kernel_factor", "needs_end_terms", "end_columns"]
 
 NAME = "czt-eem-oem"
@@ -463,8 +463,18 @@ def fit_transforms(record: Record, settings: Settings, omega, u, y, theta0=None,
     else:
         tau_grid = np.arange(0.0, settings.tau_max_s + _TAU_STEP_S / 2, _TAU_STEP_S)
         theta0 = initial_values(u, y, omega, tau_grid, t_end, settings.band_rad_s)
-    theta, jac, resid, iters, converged, reason, on_bound = oem(
-        u, y, omega, theta0, t_end, max_iter=settings.max_iter, tau_max_s=settings.tau_max_s)
+    fit = oem(u, y, omega, theta0, t_end, max_iter=settings.max_iter,
+              tau_max_s=settings.tau_max_s)
+    return finish(record, settings, omega, u, theta0, fit, use_ends, warm=warm, kernel=kernel)
+
+
+def finish(record: Record, settings: Settings, omega, u, theta0, fit, use_ends, warm=False,
+           kernel=None) -> Estimate:
+    """The estimate of the q form from the output error's result ``fit`` (:func:`oem`'s tuple):
+    the white and coloured covariances, the standard errors and ``extra``; ``warm``: ``theta0``
+    is a previous estimate, not the equation error's; ``kernel``: the noise kernel given whole
+    (:func:`fit_transforms`)."""
+    theta, jac, resid, iters, converged, reason, on_bound = fit
     if not loes.is_stable(theta0) and not converged:
         reason = f"{reason}; the equation-error step found no stable LOES at any delay"
     n = len(record.outputs)
@@ -636,15 +646,7 @@ def form_oem(form, u, ys, omega, theta0, weights, tau_max_s, max_iter):
     reason)``."""
     lower, upper = form.bounds(tau_max_s)
     upper = np.maximum(upper, lower + 1e-12)  # tau_max_s = 0: a delay held at 0
-
-    def fun(theta):
-        r, _ = _weighted(form, theta, omega, u, ys, weights)
-        return _stack(r)
-
-    def jac(theta):
-        _, j = _weighted(form, theta, omega, u, ys, weights)
-        return -_stack(j)
-
+    fun, jac = _residual_and_jacobian(form, omega, u, ys, weights)
     start = np.clip(theta0, lower, upper)
     sol = scipy.optimize.least_squares(fun, start, jac=jac, bounds=(lower, upper),
                                        method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12,
@@ -652,6 +654,21 @@ def form_oem(form, u, ys, omega, theta0, weights, tau_max_s, max_iter):
     converged = bool(sol.status > 0)  # stability and bounds: the bench's acceptance rule
     reason = sol.message if converged else f"iteration limit ({20 * max_iter} evaluations)"
     return sol.x, int(sol.nfev), converged, reason
+
+
+def _residual_and_jacobian(form, omega, u, ys, weights):
+    """``fun(theta)``, ``jac(theta)`` of :func:`form_oem`'s least squares: one
+    :func:`_weighted` per distinct ``theta`` (least_squares asks for the Jacobian at the point
+    whose residual it has just evaluated), the same values as evaluating each on its own."""
+    last = {}
+
+    def both(theta):
+        if "theta" not in last or not np.array_equal(last["theta"], theta):
+            r, j = _weighted(form, theta, omega, u, ys, weights)
+            last.update(theta=np.array(theta, copy=True), r=_stack(r), j=-_stack(j))
+        return last
+
+    return (lambda theta: both(theta)["r"].copy()), (lambda theta: both(theta)["j"].copy())
 
 
 def identify_form(record: Record, settings: Settings, form: forms.Form) -> Estimate:

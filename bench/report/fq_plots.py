@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from bench import loes
-from bench.report.plotting import pyplot, save_figure
+from bench.report.plotting import pyplot, render_parallel, save_figure
 from bench.score import fq
 from bench.score.verdict import (
     _CAP_LIMITS,
@@ -141,7 +141,7 @@ def cap_zeta_plot(store, out_dir, evaluation: list[dict] | None = None) -> list[
     Returns
     -------
     list of pathlib.Path
-        ``fq_cap_zeta.png`` and ``fq_cap_zeta.svg`` in ``out_dir``.
+        ``fq_cap_zeta.png`` (and ``.svg`` on request, ``plotting.figure_formats``) in ``out_dir``.
     """
     evaluation = evaluation if evaluation is not None else fq.evaluate_study(store)
     panels = _panels(evaluation)
@@ -200,7 +200,7 @@ def tau_plot(store, out_dir, evaluation: list[dict] | None = None) -> list[Path]
     Returns
     -------
     list of pathlib.Path
-        ``fq_tau.png`` and ``fq_tau.svg`` in ``out_dir``.
+        ``fq_tau.png`` (and ``.svg`` on request) in ``out_dir``.
     """
     evaluation = evaluation if evaluation is not None else fq.evaluate_study(store)
     panels = _panels(evaluation)
@@ -259,7 +259,7 @@ def bode_envelope_plot(store, out_dir, evaluation: list[dict] | None = None) -> 
     Returns
     -------
     list of pathlib.Path
-        ``fq_bode_envelopes.png`` and ``.svg`` in ``out_dir``.
+        ``fq_bode_envelopes.png`` (and ``.svg`` on request) in ``out_dir``.
     """
     del evaluation  # the plot needs the stored responses only; kept for a uniform signature
     cases = _bode_cases(store)
@@ -323,7 +323,7 @@ def level_fraction_plot(store, out_dir, evaluation: list[dict] | None = None) ->
     Returns
     -------
     list of pathlib.Path
-        ``fq_levels.png`` and ``fq_levels.svg`` in ``out_dir``.
+        ``fq_levels.png`` (and ``.svg`` on request) in ``out_dir``.
     """
     evaluation = evaluation if evaluation is not None else fq.evaluate_study(store)
     panels = _panels(evaluation)
@@ -361,10 +361,19 @@ def level_fraction_plot(store, out_dir, evaluation: list[dict] | None = None) ->
 
 
 def write_fq_plots(store, out_dir, evaluation: list[dict] | None = None) -> list[Path]:
-    """Write all four plots into ``out_dir``; returns the paths (PNG, SVG per plot, in order)."""
+    """Write all four plots into ``out_dir``, in parallel where there are CPUs for it
+    (:func:`bench.report.plotting.render_parallel`, each process reading the store itself);
+    returns the paths (PNG, then SVG on request, per plot, in order)."""
     evaluation = evaluation if evaluation is not None else fq.evaluate_study(store)
-    paths = []
-    for plot in (cap_zeta_plot, tau_plot, bode_envelope_plot, level_fraction_plot):
-        paths += plot(store, out_dir, evaluation)
-    return paths
+    plots = (cap_zeta_plot, tau_plot, bode_envelope_plot, level_fraction_plot)
+    done = render_parallel((_plot_from, (plot, store.path, out_dir, evaluation))
+                           for plot in plots)
+    return [p for paths in done for p in paths]
+
+
+def _plot_from(plot, store_path, out_dir, evaluation):
+    from bench.study.store import Store
+
+    with Store.open_existing(store_path) as store:
+        return plot(store, out_dir, evaluation)
 

@@ -696,8 +696,16 @@ def _bode(store, doc, out_dir) -> list[Path]:
     return save_figure(fig, out_dir, "bode", tight=True)
 
 
-def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
-    """Write the study's report files into ``out_dir``; returns the paths written."""
+REPORT_STEPS = 6
+"""Steps of :func:`write_report` its ``progress`` counts: the flying-qualities evaluation, the
+tables, the league plot, the time histories, the Bode plot, the flying-qualities plots with the
+HTML page."""
+
+
+def write_report(store: Store, out_dir, doc: dict | None = None, progress=None) -> list[Path]:
+    """Write the study's report files into ``out_dir``; returns the paths written.
+    ``progress()`` is called after each of :data:`REPORT_STEPS` steps."""
+    step = progress or (lambda: None)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     doc = doc or result_document(store)
@@ -709,6 +717,7 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
     from bench.score import fq
 
     evaluation = fq.evaluate_study(store)
+    step()
     lead, ranked = _opening(doc, table, layout, paper_reference)
     opening = _verdict_blocks(lead) + ranked
     summary = _summary_blocks(doc, title)
@@ -731,10 +740,15 @@ def write_report(store: Store, out_dir, doc: dict | None = None) -> list[Path]:
         write_json(out_dir / "table2.json",
                    {"schema_version": 1, "scenario": doc["scenario"], "rows": rows, **claims})
         written += [out_dir / "table2.md", out_dir / "table2.csv", out_dir / "table2.json"]
+    step()
     written += write_league_plot(table, out_dir)
+    step()
     written += _time_histories(store, doc, out_dir)
+    step()
     written += _bode(store, doc, out_dir)
+    step()
     written += _flying_qualities(store, out_dir, doc, main, lead, evaluation, written, ranked)
+    step()
     return written
 
 

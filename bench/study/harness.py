@@ -36,7 +36,7 @@ import numpy as np
 from bench import forms, plants
 from bench import identify as identifiers
 from bench.errors import BenchError
-from bench.identify import reference
+from bench.identify import batch, reference
 from bench.noise import Sensor, measure, measure_record, run_rng
 from bench.pilot import STEPPED_KINDS, closed_loop, flown_by
 from bench.record import Record
@@ -55,7 +55,7 @@ from bench.study.workers import (
 )
 from bench.turbulence import Turbulence, draw_seed, gust_history
 
-__all__ = ["run_one", "run_study", "open_store", "check_scheduler", "default_workers",
+__all__ = ["run_one", "run_chunk", "run_study", "open_store", "check_scheduler", "default_workers",
            "measured_n_alpha"]
 
 
@@ -150,6 +150,61 @@ def run_one(prep: Prepared, seed: int, run_index: int) -> RunResult:
     which a shipped identifier catches and reports itself) is a ``bug``, stored with its
     traceback. A refused estimate keeps its values.
     """
+    steps = _run_steps(prep, seed, run_index)
+    try:
+        record = next(steps)
+    except StopIteration as done:  # the simulation failed
+        return done.value
+    t0 = time.perf_counter()
+    try:
+        est = _identify(record, prep.case)
+    except Exception as exc:  # noqa: BLE001 - handed back to the run's own except clause
+        return _ended(steps, exc, time.perf_counter() - t0)
+    return _ended(steps, (est, time.perf_counter() - t0))
+
+
+def run_chunk(prep: Prepared, seed: int, run_indices) -> list[RunResult]:
+    """``[run_one(prep, seed, k) for k in run_indices]``, the identifications batched where
+    the case's method has a batch (:mod:`bench.identify.batch`): the same results but for
+    ``seconds`` (each run's share of the batch) and rounding (the batch's docstring)."""
+    case = prep.case
+    if (case.identify[reference.REFERENCE_PARAM.name] != "input"
+            or not batch.batchable(case.settings, case.identify["method"])
+            or len(run_indices) < 2):
+        return [run_one(prep, seed, k) for k in run_indices]
+    rows, steps, records = {}, {}, {}
+    for k in run_indices:
+        gen = _run_steps(prep, seed, k)
+        try:
+            records[k] = next(gen)
+            steps[k] = gen
+        except StopIteration as done:
+            rows[k] = done.value
+    t0 = time.perf_counter()
+    results = batch.identify_batch(list(records.values()), case.settings)
+    share = (time.perf_counter() - t0) / max(1, len(records))
+    for k, res in zip(records, results, strict=True):
+        rows[k] = _ended(steps[k], res if isinstance(res, Exception) else (res, share), share)
+    return [rows[k] for k in run_indices]
+
+
+def _ended(steps, sent, seconds=0.0) -> RunResult:
+    """The row of a run whose identification gave ``sent``: ``(estimate, seconds)``, or the
+    exception it raised (thrown into the run's steps, whose except clause makes the row)."""
+    try:
+        if isinstance(sent, BaseException):
+            steps.throw(sent)
+        else:
+            steps.send(sent)
+    except StopIteration as done:
+        return done.value
+    raise RuntimeError("a run's steps yield once")  # a bug: the generator below yields once
+
+
+def _run_steps(prep: Prepared, seed: int, run_index: int):
+    """The steps of :func:`run_one` around its identification: yields the run's record and
+    receives ``(estimate, seconds)`` (or the identification's exception, thrown in); returns
+    the run's result."""
     case = prep.case
     rng = run_rng(seed, case.record_key, run_index)
     method = case.identify["method"]
@@ -165,8 +220,7 @@ def run_one(prep: Prepared, seed: int, run_index: int) -> RunResult:
     record = _measured(rng, prep, sim)
     t0 = time.perf_counter()
     try:
-        est = _identify(record, case)
-        seconds = time.perf_counter() - t0
+        est, seconds = yield record
         result = _judged(result, est, prep, record, seconds)
     except BenchError as exc:
         decision = acceptance.failure(acceptance.IDENTIFIER_FAILED, exc)
@@ -244,11 +298,11 @@ def _die_with_parent():
 
 
 def _chunk(preps, seed, case_index: int, run_indices: list[int]) -> tuple[list[RunResult], int]:
-    """Runs of one case with one BLAS thread wherever the task runs (``bench.study.workers``):
-    their results, and the thread count they had (the store's ``blas_threads`` says so)."""
-    prep = preps[case_index]
+    """Runs of one case with one BLAS thread wherever the task runs (``bench.study.workers``),
+    batched where the method has a batch (:func:`run_chunk`): their results, and the thread
+    count they had (the store's ``blas_threads`` says so)."""
     with one_blas_thread():
-        return [run_one(prep, seed, k) for k in run_indices], blas_threads()
+        return run_chunk(preps[case_index], seed, run_indices), blas_threads()
 
 
 def _worker_chunk(case_index: int, run_indices: list[int]) -> tuple[list[RunResult], int]:
