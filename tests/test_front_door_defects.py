@@ -57,9 +57,12 @@ def test_non_q_form_console_names_only_what_it_shows(tmp_path, capsys):
     if "white" not in out.split("tau_p_s", 1)[1].splitlines()[0]:
         assert "figure beside" not in out  # no second figure is shown, so none is announced
     assert "fit quality: none for the form p" in out
-    assert main([*base, "--tau-max", "0.05"]) == 0  # the true delay 0.1 s is beyond the bound
+    # the true delay 0.1 s is beyond the bound: the fit sits on it, which the bench's acceptance
+    # rule refuses (on_bound: exit 1), and the console says both
+    assert main([*base, "--tau-max", "0.05"]) == 1
     out = capsys.readouterr().out
     assert "warning: tau_p_s 0.05 s is on its bound [0, 0.05]" in out
+    assert "refused by the bench: on_bound" in out
 
 
 # --- time-oe honours --tau-max -------------------------------------------------------------
@@ -68,12 +71,13 @@ def test_time_oe_keeps_the_delay_within_tau_max(capsys):
     free = json.loads(capsys.readouterr().out)["estimate"]["tau_s"]
     bound = round(free / 2, 4)
     assert bound > 0
+    # held at the bound, which the bench's acceptance rule refuses (on_bound: exit 1)
     assert main(["identify", str(CSV), *COLS, "--method", "time-oe", "--tau-max", str(bound),
-                 "--json", "-"]) == 0
-    tau = json.loads(capsys.readouterr().out)["estimate"]["tau_s"]
-    assert tau <= bound + 1e-12
+                 "--json", "-"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["estimate"]["tau_s"] <= bound + 1e-12 and doc["refusal"] == "on_bound"
     assert main(["identify", str(CSV), *COLS, "--method", "time-oe", "--tau-max",
-                 str(bound)]) == 0
+                 str(bound)]) == 1
     assert f"warning: tau_s {bound:g} s is on its bound" in capsys.readouterr().out
 
 

@@ -106,9 +106,10 @@ def test_console_prints_record_estimate_levels_and_warnings_in_order_on_stdout(c
     out, err = capsys.readouterr()
     assert "Level probabilities" not in err and err.strip() == ""
     marks = ["record:", "unit deg/s (given) converted to rad/s", "method czt-eem-oem",
-             "zeta", "fit quality", "MIL-STD-1797A category A", "Level probabilities",
+             "zeta", "fit quality", "(MIL-F-8785C numbers) category A", "Level probabilities",
              "overall      Level", "Level 4 is worse than Level 3", "\nwarning: "]
-    where = [out.index(m) for m in marks]
+    # the verdict states its conflicts in its first lines; the record's warnings come last
+    where = [out.index(m) for m in marks[:-1]] + [out.rindex(marks[-1])]
     assert where == sorted(where), list(zip(marks, where, strict=True))
 
 

@@ -26,10 +26,11 @@ STAGES = {
              "bench.registry"),
     "scenario": ("bench.scenario",),
     # what a record is made of, and the record: plants, inputs, noise and sensors, turbulence,
-    # the pilot in the loop, record reading (CSV, .mat, HDF5, ULog: bench.records); the FMU
+    # the pilot in the loop, record reading (CSV, .mat, HDF5, ULog: bench.records), how far a
+    # record is from rest at its end (bench.rest); the FMU
     # builder belongs to the FMU plant it builds (it imports only bench.errors)
     "signals": ("bench.plants", "bench.inputs", "bench.noise", "bench.turbulence", "bench.pilot",
-                "bench.record", "bench.records", "bench.tools.fmu_build"),
+                "bench.record", "bench.records", "bench.rest", "bench.tools.fmu_build"),
     "identify": ("bench.identify",),
     "score": ("bench.score",),
     "study": ("bench.study",),

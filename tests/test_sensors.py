@@ -183,7 +183,7 @@ def test_sensor_validation_names_the_field_and_the_rule():
     text = "\n".join(problems)
     assert "s.toml: noise.input.kind: must be one of white, gauss-markov, got 'pink'" in text
     assert "s.toml: noise.input.correlation_s: must be positive, got 0.0" in text
-    assert "s.toml: noise.input.level: must be >= 0, got -0.1" in text
+    assert "s.toml: noise.input.level: from 0 to 1.0, got -0.1" in text
     assert "s.toml: noise.input.anti_alias_order: from 1 to 8, got 0" in text
     assert "noise.input.lvl: unknown key (did you mean 'level'?)" in text
     assert len(problems) == 5

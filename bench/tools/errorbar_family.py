@@ -30,13 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import scenario
+from bench import forms, scenario
 from bench.study import harness
 from bench.study.prepare import prepare
 
 __all__ = ["QUANTITIES", "case_figures", "main", "robust_figures"]
 
-QUANTITIES = ("zeta", "omega_rad_s", "tau_s", "inv_t_theta2_rad_s")
+QUANTITIES = forms.get("q").scored_names  # the q form's (bench.forms)
 _MAD_TO_STD = 1.4826          # 1 / Phi^-1(3/4): MAD of a normal sample to its std
 _Z95 = 1.959964
 
