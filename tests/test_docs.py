@@ -168,6 +168,9 @@ def test_pasted_output_is_the_commands_output(example, capsys, monkeypatch):
 @pytest.mark.slow
 def test_every_example_command_runs_and_leaves_a_fresh_clone_clean(tmp_path):
     clone = _fresh_clone(tmp_path / "clone")
+    shared = ROOT.parent / "shared"
+    if shared.is_dir():  # the reference data beside the clone, as beside the checkout
+        (tmp_path / "shared").symlink_to(shared)
     out = tmp_path / "out"
     out.mkdir()
     env = _env()
@@ -175,6 +178,8 @@ def test_every_example_command_runs_and_leaves_a_fresh_clone_clean(tmp_path):
                            cwd=clone, capture_output=True, text=True, env=env).stdout
     assert Path(where.strip()).is_relative_to(clone)  # the clone's code runs, not ROOT's
     for example in all_examples():
+        if any("../shared" in w for w in example.words) and not shared.is_dir():
+            continue  # the reference data are only beside the project's own checkout and in CI
         cmd = _command(example.words, out)
         done = subprocess.run(cmd, cwd=clone, capture_output=True, text=True, env=env)
         # exit 1 is a documented outcome of a check (the gate on 2 seeds, say); 2 is bad usage

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -54,9 +55,20 @@ def test_a_case_without_converged_runs_says_why_its_statistics_are_null():
     assert stats["zeta"]["reason"] == "none of 3 runs converged"
 
 
+# CI runs every shipped study at 3 seeds (the count of the fq.json traceback), but for the four
+# whose run alone takes many minutes on 2 cores (480 cases; piloted JSBSim sweeps; 300 s JSBSim
+# records; 6 s lateral-pair fits); the whole sweep (2, 3 and 5 seeds, every study: about an hour
+# on 2 cores) runs with LOES_BENCH_NIGHTLY=1.
+NIGHTLY = bool(os.environ.get("LOES_BENCH_NIGHTLY"))
+_COSTLY = {"errorbars_family", "pilot", "f16_rest", "lateral"}
+_CASES = [pytest.param(study, seeds, id=f"{study.relative_to(ROOT)}-{seeds}",
+                       marks=() if NIGHTLY or (seeds == 3 and study.stem not in _COSTLY) else
+                       pytest.mark.skip(reason="the nightly sweep (LOES_BENCH_NIGHTLY=1)"))
+          for study in STUDIES for seeds in (2, 3, 5)]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seeds", [2, 3, 5])
-@pytest.mark.parametrize("study", STUDIES, ids=lambda p: str(p.relative_to(ROOT)))
+@pytest.mark.parametrize(("study", "seeds"), _CASES)
 def test_every_shipped_study_writes_strict_json(study, seeds, tmp_path):
     out = tmp_path / "out"
     proc = subprocess.run([sys.executable, "-m", "bench", "run", str(study), "--seeds",
