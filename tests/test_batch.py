@@ -116,9 +116,9 @@ def test_failed_run_hands_back_its_exception():
 
 def test_harness_chunk_equals_run_one(f14_runs):
     sc, prep, _ = f14_runs
-    rows = harness.run_chunk(prep, sc.seed, list(range(6)))
+    rows = [r.to_row() for r in harness.run_chunk(prep, sc.seed, list(range(6)))]
     for k, row in enumerate(rows):
-        one = harness.run_one(prep, sc.seed, k)
+        one = harness.run_one(prep, sc.seed, k).to_row()
         assert (row["case_index"], row["run_index"]) == (one["case_index"], k)
         assert row["converged"] == one["converged"] and row["reason"] == one["reason"]
         for name, value in one["estimate"].items():

@@ -234,4 +234,6 @@ def test_jsbsim_f16_turbulence_adds_scatter_the_same_in_workers(tmp_path, cache_
     assert by["none"]["stats"]["tau_s"]["std"] == 0.0  # the same calm record in every run
     light = [r for r in serial if r["case_index"] == sc.cases[1].index]
     assert len({r["estimate"]["omega_rad_s"] for r in light}) == 3  # each run its own gusts
-    assert by["light"]["stats"]["omega_rad_s"]["std"] > 1e-3
+    # the gusts' scatter in the runs' own estimates (at 3 seeds the acceptance rule may refuse
+    # them all, leaving the case's statistics empty)
+    assert np.std([r["estimate"]["omega_rad_s"] for r in light]) > 1e-3

@@ -961,8 +961,8 @@ def _run_in_child(plant: FmuPlant, time_s, inputs, step_s, send, gust=None) -> N
     faulthandler.disable()  # a crash here is the parent's to report, in one line
     try:
         send.send(("ok", plant._run_here(time_s, inputs, step_s, gust)))
-    except PlantError as exc:
-        send.send(("error", exc))
+    except PlantError as exc:  # its message only: what it wraps (FMPy's) may not pickle
+        send.send(("error", PlantError(str(exc))))
     except BaseException as exc:  # anything else: as a PlantError, never a silent death
         send.send(("error", PlantError(f"{plant.path}: simulation failed in the FMU's process: "
                                        f"{type(exc).__name__}: {exc}")))

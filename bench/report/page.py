@@ -133,7 +133,9 @@ def write_html(store, out_dir, doc: dict | None = None, summary: Sequence[Block]
         shown.add(key.name)
     judged = any(not ev.get("skipped") for ev in evaluation)
     page = _template().render(
-        title=title, lead=[*(lead or []), *_fq_verdict(evaluation)], ranking=list(ranking or []),
+        # the answer first (the league's verdict and ranking), then the flying-qualities lines
+        title=title, lead=list(lead or []), ranking=list(ranking or []),
+        fq_lead=_fq_verdict(evaluation),
         key_figure=None if key is None else _figure(key),
         key_src=None if key is None else key.name,
         conditions=_conditions(doc, meta, evaluation),

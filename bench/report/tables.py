@@ -447,7 +447,9 @@ def _claims(idx, excitations, levels, paper_reference=True):
             if lev < 0.10 - 1e-9:
                 continue
             a, b = idx.get((exc, lev, _PROPOSED)), idx.get((exc, lev, _TRADITIONAL))
-            if a and b and a["stats"]["tau_s"]["std"] is not None:
+            # a std is None where a method has no accepted run to scatter (too few seeds)
+            if (a and b and a["stats"]["tau_s"]["std"] is not None
+                    and b["stats"]["tau_s"]["std"] is not None):
                 worse.append((lev, b["stats"]["tau_s"]["std"] > a["stats"]["tau_s"]["std"],
                               b["stats"]["tau_s"]["std"] / max(a["stats"]["tau_s"]["std"],
                                                                1e-15)))

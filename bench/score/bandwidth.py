@@ -237,6 +237,11 @@ def dropback(num, den, delay_s: float = 0.0, hold_s: float | None = None) -> dic
             "in_region": inside, "region_reason": why}
 
 
+# beyond a hold of a day no steady pitch rate is reached that a pilot could hold: the closed
+# form would still give a number (a1 ~ 1e-87: a hold of 1e87 s); the simulated dropback says why
+_CLOSED_FORM_MAX_HOLD_S = 86400.0
+
+
 def loes_dropback(theta) -> dict:
     """:func:`dropback` of the LOES ``theta = [b1, b0, a1, a0, tau_s]``, in closed form.
 
@@ -258,6 +263,8 @@ def loes_dropback(theta) -> dict:
     q_ss = b0 / a0
     res = (b1 * poles + b0) / (poles * (poles - poles[::-1]))
     hold_s = _HOLD_TIME_CONSTANTS / float(np.min(-poles.real)) + tau
+    if hold_s > _CLOSED_FORM_MAX_HOLD_S:  # a pole all but on the axis: dropback's own verdict
+        return dropback([b1, b0], [1.0, a1, a0], tau)
     t = np.linspace(0.0, hold_s - tau, _SAMPLES)
     if disc.imag != 0:  # a conjugate pair: the two terms are conjugates
         q_step = q_ss + 2.0 * (res[0] * np.exp(poles[0] * t)).real

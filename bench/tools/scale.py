@@ -32,7 +32,7 @@ from pathlib import Path
 from bench import scenario
 from bench.study import harness
 from bench.study.results import result_document
-from bench.study.store import Store
+from bench.study.store import RunResult, Store
 
 __all__ = ["measure", "scale_scenario", "main"]
 
@@ -71,7 +71,7 @@ def _ceiling(rows: list[dict], n_rows: int, folder: Path) -> tuple[float, float]
     with Store(folder / "ceiling.sqlite") as store:
         t0, c0 = time.perf_counter(), time.process_time()
         for i in range(0, n_rows, CHUNK_SIZE):
-            store.put_runs([{**rows[k % len(rows)], "run_index": k}
+            store.put_runs([RunResult.from_row({**rows[k % len(rows)], "run_index": k})
                             for k in range(i, min(i + CHUNK_SIZE, n_rows))])
         return (n_rows / (time.perf_counter() - t0), n_rows / (time.process_time() - c0))
 
