@@ -465,8 +465,10 @@ def _claims(idx, excitations, levels, paper_reference=True):
         rm = []
         for lev in levels:
             a, b = idx.get((exc, lev, _PROPOSED)), idx.get((exc, lev, _TRADITIONAL))
-            if a and b and lev > 0:
-                keys = forms.of(a["truth"]).headline_names
+            keys = forms.of(a["truth"]).headline_names if a else ()
+            # an RMSE is None where a method has no accepted run (too few seeds)
+            if a and b and lev > 0 and all(c["stats"][k]["rmse"] is not None
+                                           for c in (a, b) for k in keys):
                 ra = np.sqrt(sum((a["stats"][k]["rmse"] / a["truth"][k]) ** 2 for k in keys))
                 rb = np.sqrt(sum((b["stats"][k]["rmse"] / b["truth"][k]) ** 2 for k in keys))
                 rm.append(f"{lev:.0%}: {rb / ra:.1f}x")
